@@ -25,13 +25,14 @@ from drake_tt.params import Params
 from drake_tt.scene import ArmKinematics, Scene, add_scene, make_arm_plant
 from drake_tt.simulator import (
     DEFAULT_ACCURACY,
-    DEFAULT_MAX_STEP,
+    MAX_RACKET_SPEED,
     RACKET_STATE_SIZE,
     BallRun,
     BallSimulator,
     ContactEvent,
     RacketState,
     collect_ball_run,
+    resolving_max_step,
 )
 from drake_tt.verification import landing_after_hit
 
@@ -148,7 +149,11 @@ def run_closed_loop(
     plant.SetVelocities(plant_context, scene.arm, np.zeros(6))
     ball.set_ball_state(ball.GetMyMutableContextFromRoot(context), ball_plan.request.initial_state)
     context.SetAccuracy(DEFAULT_ACCURACY)
-    simulator.get_mutable_integrator().set_maximum_step_size(DEFAULT_MAX_STEP)
+    simulator.get_mutable_integrator().set_maximum_step_size(
+        resolving_max_step(
+            ball_plan.request.initial_state, params, _peak_blade_speed(arm_plan, kinematics, params)
+        )
+    )
     simulator.Initialize()
     end = ball_plan.hit.time + ball_plan.landing_time_after_hit + extra_time
     status = simulator.AdvanceTo(end)
@@ -185,6 +190,16 @@ def run_closed_loop(
         arm_torque_peak_fraction=float(np.max(np.abs(torques) / limit)),
         wall_time_s=time.perf_counter() - started,
     )
+
+
+def _peak_blade_speed(arm_plan: ArmPlan, kinematics: ArmKinematics, params: Params) -> float:
+    """The fastest any point of the blade moves along the planned stroke (m/s), with a
+    20 % margin for tracking error; at most :data:`MAX_RACKET_SPEED`."""
+    peak = 0.0
+    for q, qd in zip(arm_plan.q, arm_plan.qdot, strict=True):
+        v, w = kinematics.racket_velocity(q, qd)
+        peak = max(peak, float(np.linalg.norm(v) + np.linalg.norm(w) * params.racket.radius))
+    return min(1.2 * peak, MAX_RACKET_SPEED)
 
 
 def _racket_at(kinematics: ArmKinematics, times, states, t) -> RacketState:
