@@ -21,6 +21,7 @@ points, plus a small pull of the control points towards home.
 
 from __future__ import annotations
 
+import enum
 import time
 from dataclasses import dataclass, field
 
@@ -35,10 +36,21 @@ from pydrake.planning import KinematicTrajectoryOptimization
 from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
+from drake_tt.arm_check import HitTolerances, check_stroke, inverse_dynamics
 from drake_tt.ball_program import RacketHit
-from drake_tt.scene import HOME_Q, ArmKinematics
+from drake_tt.scene import HOME_Q, ArmKinematics, models_dir
 
-SOLVED, UNREACHABLE, FAILED = "solved", "unreachable", "failed"
+
+class ArmStatus(str, enum.Enum):
+    SOLVED = "solved"
+    UNREACHABLE = "unreachable"  # no joint configuration puts the racket at the hit
+    FAILED = "failed"  # no stroke within the limits meets the hit
+
+    def __str__(self) -> str:
+        return self.value
+
+
+SOLVED, UNREACHABLE, FAILED = ArmStatus.SOLVED, ArmStatus.UNREACHABLE, ArmStatus.FAILED
 
 
 @dataclass(frozen=True)
@@ -60,7 +72,7 @@ class ArmPlan:
     """The arm's motion. ``within_limits``: joint position, speed, acceleration and
     inverse-dynamics torque all within the arm's limits along the whole trajectory."""
 
-    status: str
+    status: ArmStatus
     message: str
     hit_time: float
     trajectory: BsplineTrajectory | None = None
@@ -77,6 +89,7 @@ class ArmPlan:
     hit_errors: dict = field(default_factory=dict)  # position_m, normal_rad, velocity_m_s
     solve_time_s: float = 0.0
     solver_status: str = ""
+    problems: list[str] = field(default_factory=list)  # from the independent check
 
 
 def _velocity_constraint(kinematics: ArmKinematics, target: np.ndarray, tolerance: float):
@@ -108,6 +121,10 @@ def _velocity_constraint(kinematics: ArmKinematics, target: np.ndarray, toleranc
         velocity, target - tolerance, target + tolerance, x, description="racket_velocity_at_hit"
     )
     return binding.evaluator(), scratch
+
+
+def _xyz(v) -> str:
+    return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
 
 
 def hit_configuration(
@@ -156,8 +173,9 @@ def plan_arm(
         return ArmPlan(
             status=UNREACHABLE,
             message=(
-                f"no arm configuration puts the racket at {hit.racket_position.round(3).tolist()} "
-                f"with normal {hit.racket_normal.round(3).tolist()}"
+                f"the hit at {_xyz(hit.racket_position)} m with the face normal "
+                f"{_xyz(hit.racket_normal)} (elevation {np.degrees(hit.elevation):+.1f}°, "
+                f"azimuth {np.degrees(hit.azimuth):+.1f}°) is outside the arm's reach"
             ),
             hit_time=hit.time,
             solve_time_s=time.perf_counter() - started,
@@ -237,7 +255,7 @@ def plan_arm(
     solve_time = time.perf_counter() - started
     trajectory = trajopt.ReconstructTrajectory(result)
     plan = ArmPlan(
-        status=SOLVED,
+        status=ArmStatus.SOLVED,
         message="",
         hit_time=hit.time,
         trajectory=trajectory,
@@ -246,63 +264,51 @@ def plan_arm(
         solver_status=f"SNOPT info {result.get_solver_details().info}",
     )
     _evaluate(plan, hit, kinematics, options)
-    if not result.is_success():
-        plan.status = FAILED
-        names = ", ".join(sorted(set(result.GetInfeasibleConstraintNames(prog))))
-        plan.message = f"the arm program did not converge ({plan.solver_status}): {names}"
-    elif not plan.within_limits:
-        plan.status = FAILED
-        plan.message = "the stroke exceeds the arm's limits (see the peak fractions)"
-    else:
+    # The verdict comes from an independent check: limits read from the URDF, forward
+    # kinematics of a freshly parsed plant at the hit time.
+    check = check_stroke(trajectory, hit, models_dir() / "kr6_arm.urdf", hit_tolerances(options))
+    plan.within_limits = check.within_limits and result.is_success()
+    plan.hit_errors = check.hit_errors
+    plan.peak_joint_speed_fraction = check.peak_joint_speed_fraction
+    plan.peak_acceleration_fraction = check.peak_acceleration_fraction
+    plan.peak_torque_fraction = check.peak_torque_fraction
+    plan.problems = list(check.problems)
+    if result.is_success() and check.ok:
         plan.message = "the arm meets the racket state at the hit within its limits"
+        return plan
+    plan.status = ArmStatus.FAILED
+    reasons = check.problems or ["the arm program did not converge"]
+    message = "the arm cannot make this stroke: " + "; ".join(reasons)
+    if check.at_limits:
+        message += f" (at their limits: {', '.join(check.at_limits)})"
+    if not result.is_success():
+        message += f" [{plan.solver_status}]"
+    plan.message = message
     return plan
+
+
+def hit_tolerances(options: ArmOptions) -> HitTolerances:
+    """What the independent check accepts at the hit: the program's box constraints
+    (per axis) measured as a distance, and its normal tolerance with 50 % slack."""
+    return HitTolerances(
+        position_m=2.0 * options.position_tolerance * np.sqrt(3.0),
+        normal_rad=1.5 * options.normal_tolerance,
+        velocity_m_s=2.0 * options.velocity_tolerance * np.sqrt(3.0),
+    )
 
 
 def _evaluate(
     plan: ArmPlan, hit: RacketHit, kinematics: ArmKinematics, options: ArmOptions
 ) -> None:
-    """Samples the plan, computes inverse-dynamics torques and the hit errors."""
+    """Samples the plan (q, q̇, q̈) and its inverse-dynamics torques for the output."""
     traj = plan.trajectory
     times = np.linspace(traj.start_time(), traj.end_time(), options.torque_samples)
     d1, d2 = traj.MakeDerivative(1), traj.MakeDerivative(2)
     q = np.array([traj.value(t)[:, 0] for t in times])
     qd = np.array([d1.value(t)[:, 0] for t in times])
     qdd = np.array([d2.value(t)[:, 0] for t in times])
-    plant = kinematics.plant
-    context = plant.CreateDefaultContext()
-    torques = []
-    from pydrake.multibody.tree import MultibodyForces
-
-    forces = MultibodyForces(plant)
-    for qi, vi, ai in zip(q, qd, qdd, strict=True):
-        plant.SetPositions(context, qi)
-        plant.SetVelocities(context, vi)
-        forces.SetZero()
-        plant.CalcForceElementsContribution(context, forces)
-        torques.append(plant.CalcInverseDynamics(context, ai, forces))
-    torques = np.array(torques)
+    torques = inverse_dynamics(kinematics, q, qd, qdd)
     plan.time, plan.q, plan.qdot, plan.qddot, plan.torque = times, q, qd, qdd, torques
-    k = kinematics
-    plan.peak_joint_speed_fraction = float(np.max(np.abs(qd) / k.velocity_limit))
-    plan.peak_acceleration_fraction = float(np.max(np.abs(qdd) / k.acceleration_limit))
-    plan.peak_torque_fraction = float(np.max(np.abs(torques) / k.effort_limit))
-    in_range = bool(np.all(q >= k.position_lower - 1e-6) and np.all(q <= k.position_upper + 1e-6))
-    plan.within_limits = bool(
-        in_range
-        and plan.peak_joint_speed_fraction <= 1 + 1e-6
-        and plan.peak_acceleration_fraction <= 1 + 1e-6
-        and plan.peak_torque_fraction <= 1.0
-    )
-    q_hit = traj.value(hit.time)[:, 0]
-    v_hit = d1.value(hit.time)[:, 0]
-    X = k.racket_pose(q_hit)
-    v_r, _ = k.racket_velocity(q_hit, v_hit)
-    cos_angle = np.clip(X.rotation().col(2) @ hit.racket_normal, -1, 1)
-    plan.hit_errors = {
-        "position_m": float(np.linalg.norm(X.translation() - hit.racket_position)),
-        "normal_rad": float(np.arccos(cos_angle)),
-        "velocity_m_s": float(np.linalg.norm(v_r - hit.racket_velocity)),
-    }
 
 
 def check_arm_plan(

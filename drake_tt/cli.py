@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _vector(length: int):
+def _vector(length: int, max_norm: float | None = None, quantity: str = "", unit: str = ""):
     def parse(text: str) -> np.ndarray:
         parts = text.split(",")
         if len(parts) != length:
@@ -40,6 +40,12 @@ def _vector(length: int):
             raise argparse.ArgumentTypeError(f"{text!r} is not a list of numbers") from None
         if not np.all(np.isfinite(values)):
             raise argparse.ArgumentTypeError(f"{text!r} must be finite numbers (no NaN or inf)")
+        if max_norm is not None:
+            norm = math.hypot(*values)
+            if norm > max_norm:
+                raise argparse.ArgumentTypeError(
+                    f"{quantity} {norm:.6g} {unit} is outside the range [0, {max_norm:g}] {unit}"
+                )
         return values
 
     return parse
@@ -53,6 +59,19 @@ def _positive(upper: float):
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
         if not (math.isfinite(value) and 0.0 < value <= upper):
             raise argparse.ArgumentTypeError(f"must be in (0, {upper}], got {text}")
+        return value
+
+    return parse
+
+
+def _non_negative(upper: float):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(value) and 0.0 <= value <= upper):
+            raise argparse.ArgumentTypeError(f"must be in [0, {upper}], got {text}")
         return value
 
     return parse
@@ -98,13 +117,44 @@ def _serve_until_interrupted(meshcat) -> None:
         pass
 
 
+_KERNEL_FOLDERS = ("/proc", "/sys")
+
+
 def _check_writable(path: str | None, flag: str) -> None:
+    """Fails with one line unless ``path`` can be written (tested by creating it)."""
     import os
 
-    if path and path != "-":
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise UsageError(f"{flag}: folder {folder!r} does not exist")
+    if path is None or (path == "-" and flag == "--json"):
+        return
+    if path == "":
+        hint = " (use '-' for standard output)" if flag == "--json" else ""
+        raise UsageError(f"{flag}: the path is empty{hint}")
+    if path == "-":
+        raise UsageError(f"{flag}: '-' is not supported here; give a file path")
+    full = os.path.realpath(path)
+    if any(full == d or full.startswith(d + "/") for d in _KERNEL_FOLDERS):
+        raise UsageError(f"{flag}: {path!r} is in a kernel interface folder, not a file")
+    if os.path.isdir(full):
+        raise UsageError(f"{flag}: {path!r} is a directory; give a file path")
+    folder = os.path.dirname(full)
+    if not os.path.isdir(folder):
+        raise UsageError(f"{flag}: folder {folder!r} does not exist")
+    if os.path.exists(full):
+        if not os.path.isfile(full) and full != os.devnull:
+            raise UsageError(f"{flag}: {path!r} is not a regular file")
+        if not os.access(full, os.W_OK):
+            raise UsageError(f"{flag}: {path!r} is not writable")
+        return
+    try:
+        os.close(os.open(full, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except OSError as err:
+        raise UsageError(f"{flag}: cannot create {path!r}: {err.strerror}") from None
+    os.unlink(full)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    _check_writable(getattr(args, "json", None), "--json")
+    _check_writable(getattr(args, "html", None), "--html")
 
 
 def _checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
@@ -117,28 +167,34 @@ def _checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
         validate_initial_state(state, params)
     except ValueError as err:
         raise UsageError(f"--position: {err}") from None
-    _check_writable(args.json, "--json")
-    _check_writable(args.html, "--html")
     return state
 
 
 def _add_ball_state(parser: argparse.ArgumentParser) -> None:
+    from drake_tt.simulator import MAX_BALL_SPEED, MAX_SPIN
+
     parser.add_argument(
         "--position", required=True, type=_vector(3), metavar="X,Y,Z", help="ball centre, m"
     )
     parser.add_argument(
-        "--velocity", required=True, type=_vector(3), metavar="VX,VY,VZ", help="ball velocity, m/s"
+        "--velocity",
+        required=True,
+        type=_vector(3, MAX_BALL_SPEED, "ball speed", "m/s"),
+        metavar="VX,VY,VZ",
+        help=f"ball velocity, m/s (speed at most {MAX_BALL_SPEED:g})",
     )
     parser.add_argument(
         "--spin",
-        type=_vector(3),
+        type=_vector(3, MAX_SPIN, "spin", "rad/s"),
         default=np.zeros(3),
         metavar="WX,WY,WZ",
-        help="angular velocity in rad/s (default 0,0,0)",
+        help=f"angular velocity in rad/s (default 0,0,0; at most {MAX_SPIN:g} rad/s)",
     )
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_tt.simulator import MAX_RACKET_SPEED
+
     parser = _Parser(
         prog="drake-tt",
         description="Plan and simulate robot table-tennis strokes with Drake.",
@@ -169,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--racket-position",
         type=_vector(3),
         metavar="X,Y,Z",
-        help="blade centre at t = 0; the racket then moves at --racket-velocity",
+        help="blade centre at --racket-time (default t = 0); the racket moves at --racket-velocity",
     )
     simulate.add_argument(
         "--racket-normal",
@@ -179,10 +235,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument(
         "--racket-velocity",
-        type=_vector(3),
+        type=_vector(3, MAX_RACKET_SPEED, "racket speed", "m/s"),
         default=np.zeros(3),
         metavar="VX,VY,VZ",
-        help="constant racket velocity in m/s (default 0)",
+        help=f"constant racket velocity in m/s (default 0; at most {MAX_RACKET_SPEED:g})",
+    )
+    simulate.add_argument(
+        "--racket-time",
+        type=_non_negative(60.0),
+        default=0.0,
+        metavar="T",
+        help="the time at which the racket passes --racket-position (default 0); with a "
+        "plan's hit time, its racket position, normal and velocity replay the plan's hit",
     )
     _add_common(simulate)
 
@@ -259,7 +323,7 @@ def _write_json(destination: str, payload: dict[str, Any]) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     from drake_tt.params import load_params
     from drake_tt.physics import frame_from_normal
-    from drake_tt.simulator import RacketState, simulate_ball
+    from drake_tt.simulator import RacketState, simulate_ball, validate_sampling
 
     params = load_params(args.params)
     racket = None
@@ -269,11 +333,18 @@ def _run_simulate(args: argparse.Namespace) -> int:
         if np.linalg.norm(args.racket_normal) < 1e-9:
             raise UsageError("--racket-normal must not be the zero vector")
         racket = RacketState(
-            position=args.racket_position,
+            position=args.racket_position - args.racket_time * args.racket_velocity,
             rotation=frame_from_normal(args.racket_normal),
             velocity=args.racket_velocity,
         )
+    elif args.racket_time != 0.0:
+        raise UsageError("--racket-time needs --racket-position and --racket-normal")
     state = _checked_ball_state(args, params)
+    try:
+        validate_sampling(args.duration, args.sample_rate)
+    except ValueError as err:
+        raise UsageError(f"--duration/--sample-rate: {err}") from None
+    _check_outputs(args)
     run = simulate_ball(state, params, args.duration, racket=racket, sample_rate=args.sample_rate)
     if args.html or args.meshcat:
         from drake_tt.visualization import write_ball_replay
@@ -317,7 +388,7 @@ def _plan_json(plan, verification) -> dict[str, Any]:
         return None if a is None else np.asarray(a).tolist()
 
     out: dict[str, Any] = {
-        "status": plan.status,
+        "status": str(plan.status),
         "message": plan.message,
         "solver": plan.options.solver,
         "formulation": plan.options.formulation,
@@ -375,7 +446,7 @@ def _arm_json(arm) -> dict[str, Any] | None:
     if arm is None:
         return None
     out = {
-        "status": arm.status,
+        "status": arm.status.value,
         "message": arm.message,
         "joint_names": arm.joint_names,
         "within_limits": arm.within_limits,
@@ -407,6 +478,17 @@ def _closed_loop_landing(result) -> dict[str, Any]:
     }
 
 
+def _check_target(target: np.ndarray, params) -> None:
+    """The target must be a point of the opponent's half: 0 < x < L/2, |y| < W/2."""
+    g = params.geometry
+    x, y = float(target[0]), float(target[1])
+    if not (0.0 < x < g.half_length and abs(y) < g.half_width):
+        raise UsageError(
+            f"--target: ({x:g}, {y:g}) m is not on the opponent's half "
+            f"(0 < x < {g.half_length:g} m, |y| < {g.half_width:g} m)"
+        )
+
+
 def _run_plan(args: argparse.Namespace) -> int:
     from drake_tt.ball_program import BallRequest, PlannerOptions, plan_ball
     from drake_tt.params import load_params
@@ -414,6 +496,8 @@ def _run_plan(args: argparse.Namespace) -> int:
 
     params = load_params(args.params)
     state = _checked_ball_state(args, params)
+    _check_target(args.target, params)
+    _check_outputs(args)
     request = BallRequest(state, args.target, args.time)
     options = PlannerOptions(solver=args.solver, formulation=args.formulation, cost=args.cost)
     if not args.no_arm:
@@ -481,6 +565,9 @@ def _run_plan_with_arm(args, request, params, options) -> int:
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
     if args.json:
         payload = _plan_json(plan, None)
+        # The top level judges the whole plan; the ball program's own verdict stays.
+        payload["ball_status"], payload["ball_message"] = payload["status"], payload["message"]
+        payload["status"], payload["message"] = rally.status.value, rally.message
         payload["arm"] = _arm_json(arm)
         payload["solve_time_s"]["arm"] = arm.solve_time_s if arm else None
         payload["solve_time_s"]["closed_loop"] = rally.timings.get("closed_loop")
@@ -523,8 +610,7 @@ def _run_plan_with_arm(args, request, params, options) -> int:
                 else ""
             )
             print(f"closed loop: {loop.reason}; landed at {where} {err} ({loop.wall_time_s:.2f} s)")
-        elif rally.message:
-            print(rally.message)
+        print(f"plan: {rally.status.value}: {rally.message}")
         if args.html and loop is not None:
             print(f"wrote replay {args.html}")
         elif args.html:
@@ -550,21 +636,49 @@ def _run_demo(args: argparse.Namespace) -> int:
     return 0 if result["holds"] and all(r["ok"] for r in result["rows"]) else 1
 
 
+def _native_stdout_to_stderr() -> None:
+    """From here on, output that native code writes to file 1 (SNOPT's and IPOPT's
+    messages, some flushed only at exit) goes to stderr, and ``sys.stdout`` — what this
+    program prints, the ``--json -`` document — to the original stdout. Only when
+    ``sys.stdout`` is the process's own file 1, and once per process."""
+    import os
+
+    try:
+        if sys.stdout.fileno() != 1:
+            return
+    except (AttributeError, OSError, ValueError):
+        return  # a captured or replaced stdout (tests, notebooks): leave it alone
+    sys.stdout.flush()
+    original = os.dup(1)
+    os.dup2(2, 1)
+    sys.stdout = os.fdopen(original, "w", encoding=sys.stdout.encoding, errors="strict")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from drake_tt.params import ParameterError
 
     argv = _glue_negative_values(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:
+        _native_stdout_to_stderr()
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()
             return 2
         handlers = {"simulate": _run_simulate, "plan": _run_plan, "demo": _run_demo}
-        return handlers[args.command](args)
+        code = handlers[args.command](args)
+        sys.stdout.flush()
+        return code
     except (UsageError, ParameterError) as err:
         print(f"drake-tt: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader of our output went away (`drake-tt ... | head -1`): stop quietly.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

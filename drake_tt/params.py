@@ -193,8 +193,14 @@ def load_params(path: str | Path | None) -> Params:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise ParameterError(f"--params: no such file {str(path)!r}") from None
+    except IsADirectoryError:
+        raise ParameterError(f"--params: {str(path)!r} is a directory, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"--params: {str(path)!r} is not a text (TOML) file") from None
     except tomllib.TOMLDecodeError as err:
         raise ParameterError(f"--params: {path} is not valid TOML: {err}") from None
+    except OSError as err:
+        raise ParameterError(f"--params: cannot read {str(path)!r}: {err.strerror}") from None
     return params_from_dict(data, source=str(path))
 
 

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import enum
 import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from drake_tt.arm_program import SOLVED as ARM_SOLVED
+from drake_tt.arm_program import UNREACHABLE as ARM_UNREACHABLE
 from drake_tt.arm_program import ArmOptions, ArmPlan, plan_arm
-from drake_tt.ball_program import SOLVED, BallPlan, BallRequest, PlannerOptions, plan_ball
+from drake_tt.ball_program import (
+    NEAREST_FEASIBLE,
+    SOLVED,
+    BallPlan,
+    BallRequest,
+    PlannerOptions,
+    plan_ball,
+)
 from drake_tt.closed_loop import ClosedLoopResult, run_closed_loop
 from drake_tt.params import Params
 from drake_tt.scene import HOME_Q, ArmKinematics, HittingVolume
@@ -23,12 +32,28 @@ RETRY_VOLUMES = (
 )
 
 
+class RallyStatus(str, enum.Enum):
+    """The outcome of the whole plan: ball program, arm program and closed loop."""
+
+    SOLVED = "solved"  # every stage succeeded and the closed-loop return is legal
+    NEAREST_FEASIBLE = "nearest_feasible"  # played legally, but off the requested goal
+    FAILED = "failed"  # the ball program found no legal return
+    UNREACHABLE = "unreachable"  # no arm configuration can play the planned hit
+    ARM_FAILED = "arm_failed"  # no stroke within the arm's limits meets the hit
+    CLOSED_LOOP_FAILED = "closed_loop_failed"  # the simulated stroke did not return legally
+    NOT_SIMULATED = "not_simulated"  # planned, but the closed loop was not run
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass
 class RallyPlan:
     """Ball plan, arm plan and the closed-loop run that checks them.
 
-    ``ok``: the ball plan is solved, the arm plan within limits and, in the closed loop,
-    the arm really struck the ball and the return landed legally.
+    ``status`` judges the whole plan; ``ok`` is ``status == SOLVED``: the ball plan is
+    solved, the arm plan within limits and, in the closed loop, the arm really struck
+    the ball and the return landed legally.
     """
 
     ball: BallPlan
@@ -39,14 +64,24 @@ class RallyPlan:
     retries: int = 0  # ball re-plans with a smaller hitting volume after an arm failure
 
     @property
+    def status(self) -> RallyStatus:
+        if self.ball.hit is None:
+            return RallyStatus.FAILED
+        if self.arm is None or self.arm.status == ARM_UNREACHABLE:
+            return RallyStatus.UNREACHABLE
+        if self.arm.status != ARM_SOLVED:
+            return RallyStatus.ARM_FAILED
+        if self.closed_loop is None:
+            return RallyStatus.NOT_SIMULATED
+        if not self.closed_loop.legal:
+            return RallyStatus.CLOSED_LOOP_FAILED
+        if self.ball.status == NEAREST_FEASIBLE:
+            return RallyStatus.NEAREST_FEASIBLE
+        return RallyStatus.SOLVED if self.ball.status == SOLVED else RallyStatus.FAILED
+
+    @property
     def ok(self) -> bool:
-        return (
-            self.ball.status == SOLVED
-            and self.arm is not None
-            and self.arm.status == ARM_SOLVED
-            and self.closed_loop is not None
-            and self.closed_loop.legal
-        )
+        return self.status == RallyStatus.SOLVED
 
 
 def plan_rally(
@@ -86,11 +121,14 @@ def plan_rally(
         rally.retries += 1
         ball, arm = rally.ball, rally.arm = retry, retry_arm
     if arm.status != ARM_SOLVED:
-        rally.message = f"arm: {arm.message}"
+        rally.message = arm.message
         return rally
     if closed_loop:
         started = time.perf_counter()
         rally.closed_loop = run_closed_loop(ball, arm, params)
         rally.timings["closed_loop"] = time.perf_counter() - started
-        rally.message = f"closed loop: {rally.closed_loop.reason}"
+        loop = rally.closed_loop
+        rally.message = (
+            ball.message if loop.legal else f"in the closed-loop simulation {loop.reason}"
+        )
     return rally

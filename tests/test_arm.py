@@ -8,7 +8,7 @@ import pytest
 from drake_tt.arm_program import check_arm_plan
 from drake_tt.ball_program import BallRequest
 from drake_tt.cli import main
-from drake_tt.rally import plan_rally
+from drake_tt.rally import RallyStatus, plan_rally
 from drake_tt.scenarios import ARM_LIMITED, BACKSPIN, STANDARD, TOPSPIN
 from drake_tt.scene import ArmKinematics
 
@@ -52,7 +52,38 @@ def test_stroke_beyond_the_arm_is_reported_not_simulated(params, kinematics):
     rally = plan_rally(ARM_LIMITED.request(), params, kinematics=kinematics)
     assert rally.ball.status == "solved"  # the ball program alone finds a return
     assert rally.arm.status == "failed" and not rally.ok
-    assert rally.closed_loop is None and rally.message.startswith("arm:")
+    assert rally.closed_loop is None and rally.status == RallyStatus.ARM_FAILED
+    # In words: what is wrong at the hit, and which limits bind.
+    assert rally.message.startswith("the arm cannot make this stroke: at the hit")
+    assert "from the planned normal" in rally.message and "at their limits" in rally.message
+    assert not rally.arm.within_limits
+
+
+def test_cli_says_the_whole_plan_failed_when_the_arm_does(tmp_path):
+    out = tmp_path / "arm.json"
+    s = ARM_LIMITED
+    code = main(
+        [
+            "plan",
+            "--position",
+            ",".join(map(str, s.position)),
+            "--velocity",
+            ",".join(map(str, s.velocity)),
+            "--spin",
+            ",".join(map(str, s.spin)),
+            "--target",
+            ",".join(map(str, s.target)),
+            "--time",
+            str(s.flight_time),
+            "--json",
+            str(out),
+        ]
+    )
+    data = json.loads(out.read_text())
+    assert code == 1
+    assert data["status"] == "arm_failed" and data["ball_status"] == "solved"
+    assert data["message"].startswith("the arm cannot make this stroke")
+    assert data["arm"]["within_limits"] is False
 
 
 def test_ball_out_of_reach_is_not_attempted(params, kinematics):
@@ -101,6 +132,7 @@ def test_cli_plan_with_the_arm(tmp_path):
     assert len(arm["joint_names"]) == 6 and np.array(arm["q"]).shape[1] == 6
     assert data["solve_time_s"]["arm"] > 0
     assert data["landing"]["simulation"] == "closed loop: legal return"
+    assert data["status"] == "solved" and data["ball_status"] == "solved"
     assert data["landing"]["error_m"] < 0.05
     assert html.stat().st_size > 100_000
 

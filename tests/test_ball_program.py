@@ -185,8 +185,12 @@ def test_cli_plan_json_and_exit_codes(capsys, tmp_path):
     assert landing["error_m"] < 0.01
     assert set(data["solve_time_s"]) >= {"ball", "verify"}
     # Impossible: exit 1 with a status; bad input: exit 2 with one line.
-    assert main([*args[:-6], "--target", "-0.5,0", "--time", "0.45", "--json", str(out)]) == 1
+    assert main([*args[:-6], "--target", "0.9,-0.3", "--time", "0.05", "--json", str(out)]) == 1
     assert json.loads(out.read_text())["status"] == "nearest_feasible"
+    # A target on the robot's own half is bad input, refused before any work.
+    capsys.readouterr()
+    assert main([*args[:-6], "--target", "-0.9,0", "--time", "0.45"]) == 2
+    assert "--target" in capsys.readouterr().err
     capsys.readouterr()
     assert main([*args[:-2], "--solver", "cplex"]) == 2
     assert "--solver" in capsys.readouterr().err

@@ -1,0 +1,196 @@
+"""An arm plan checked independently of the program that made it.
+
+The limits are read from the URDF file itself (not from the plant the program used), the
+racket's pose and velocity at the hit come from forward kinematics of a freshly parsed
+plant, the torques from its inverse dynamics, and the motion is sampled densely. Every
+problem is one sentence a user can act on: which joint, which limit, by how much; or how
+far from the planned hit the racket is.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+
+_DRAKE_NS = "{http://drake.mit.edu}"
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """One joint's limits as written in the URDF (rad, rad/s, rad/s², N m)."""
+
+    name: str
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+    effort: float
+
+
+def urdf_joint_limits(path: str | Path) -> list[JointLimits]:
+    """The limits of every revolute or prismatic joint of a URDF, in file order."""
+    root = ET.parse(str(path)).getroot()
+    limits = []
+    for joint in root.iter("joint"):
+        if joint.get("type") not in ("revolute", "prismatic"):
+            continue
+        limit = joint.find("limit")
+        if limit is None:
+            raise ValueError(f"{path}: joint {joint.get('name')} has no <limit>")
+        acceleration = limit.get(f"{_DRAKE_NS}acceleration", "inf")
+        limits.append(
+            JointLimits(
+                name=joint.get("name"),
+                lower=float(limit.get("lower")),
+                upper=float(limit.get("upper")),
+                velocity=float(limit.get("velocity")),
+                acceleration=float(acceleration),
+                effort=float(limit.get("effort")),
+            )
+        )
+    return limits
+
+
+@dataclass
+class ArmCheck:
+    """The outcome of :func:`check_stroke`."""
+
+    within_limits: bool  # every joint limit holds along the whole motion
+    hit_ok: bool  # the racket meets the planned hit within the tolerances
+    problems: list[str] = field(default_factory=list)  # one sentence each
+    at_limits: list[str] = field(default_factory=list)  # limits used to >= 99.5 %
+    hit_errors: dict = field(default_factory=dict)  # position_m, normal_rad, velocity_m_s
+    peak_joint_speed_fraction: float = 0.0
+    peak_acceleration_fraction: float = 0.0
+    peak_torque_fraction: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.within_limits and self.hit_ok
+
+
+@dataclass(frozen=True)
+class HitTolerances:
+    position_m: float
+    normal_rad: float
+    velocity_m_s: float
+
+
+@lru_cache(maxsize=4)
+def _fresh_kinematics():
+    from drake_tt.scene import ArmKinematics
+
+    return ArmKinematics()
+
+
+def check_stroke(
+    trajectory,
+    hit,
+    urdf: str | Path,
+    tolerances: HitTolerances,
+    samples: int = 400,
+) -> ArmCheck:
+    """Checks the joint trajectory ``trajectory`` (a Drake trajectory of q(t)) against the
+    limits in ``urdf`` and the planned racket state ``hit`` (a ``RacketHit``)."""
+    kinematics = _fresh_kinematics()
+    limits = urdf_joint_limits(urdf)
+    by_name = {j.name: j for j in limits}
+    names = kinematics.joint_names
+    joints = [by_name[n] for n in names]
+    lower = np.array([j.lower for j in joints])
+    upper = np.array([j.upper for j in joints])
+    speed = np.array([j.velocity for j in joints])
+    accel = np.array([j.acceleration for j in joints])
+    effort = np.array([j.effort for j in joints])
+
+    times = np.linspace(trajectory.start_time(), trajectory.end_time(), samples)
+    d1, d2 = trajectory.MakeDerivative(1), trajectory.MakeDerivative(2)
+    q = np.array([trajectory.value(t)[:, 0] for t in times])
+    qd = np.array([d1.value(t)[:, 0] for t in times])
+    qdd = np.array([d2.value(t)[:, 0] for t in times])
+    torque = inverse_dynamics(kinematics, q, qd, qdd)
+
+    check = ArmCheck(within_limits=True, hit_ok=True)
+    for i, name in enumerate(names):
+        over = float(np.max(q[:, i] - upper[i]))
+        under = float(np.max(lower[i] - q[:, i]))
+        if over > 1e-6 or under > 1e-6:
+            side, by, bound = (
+                ("upper", over, upper[i]) if over > under else ("lower", under, lower[i])
+            )
+            check.problems.append(
+                f"{name} goes {math.degrees(by):.2f}° beyond its {side} limit "
+                f"{math.degrees(bound):.1f}°"
+            )
+            check.within_limits = False
+        for what, values, limit, unit in (
+            ("speed", qd[:, i], speed[i], "rad/s"),
+            ("acceleration", qdd[:, i], accel[i], "rad/s²"),
+            ("torque", torque[:, i], effort[i], "N m"),
+        ):
+            peak = float(np.max(np.abs(values)))
+            fraction = peak / limit
+            if fraction > 1.0 + 1e-6:
+                check.problems.append(
+                    f"{name} needs {peak:.3g} {unit} of {what}, {fraction:.0%} of its "
+                    f"{limit:.3g} {unit} limit"
+                )
+                check.within_limits = False
+            elif fraction >= 0.995:
+                check.at_limits.append(f"{name} {what}")
+    check.peak_joint_speed_fraction = float(np.max(np.abs(qd) / speed))
+    check.peak_acceleration_fraction = float(np.max(np.abs(qdd) / accel))
+    check.peak_torque_fraction = float(np.max(np.abs(torque) / effort))
+
+    q_hit = trajectory.value(hit.time)[:, 0]
+    v_hit = d1.value(hit.time)[:, 0]
+    X = kinematics.racket_pose(q_hit)
+    v_racket, _ = kinematics.racket_velocity(q_hit, v_hit)
+    cos_angle = float(np.clip(X.rotation().col(2) @ hit.racket_normal, -1.0, 1.0))
+    errors = {
+        "position_m": float(np.linalg.norm(X.translation() - hit.racket_position)),
+        "normal_rad": math.acos(cos_angle),
+        "velocity_m_s": float(np.linalg.norm(v_racket - hit.racket_velocity)),
+    }
+    check.hit_errors = errors
+    at = f"at the hit (t = {hit.time:.3f} s)"
+    if errors["position_m"] > tolerances.position_m:
+        check.problems.append(
+            f"{at} the racket is {errors['position_m'] * 1e3:.2f} mm from the planned point "
+            f"(tolerance {tolerances.position_m * 1e3:.2f} mm)"
+        )
+        check.hit_ok = False
+    if errors["normal_rad"] > tolerances.normal_rad:
+        check.problems.append(
+            f"{at} the face is turned {math.degrees(errors['normal_rad']):.2f}° from the "
+            f"planned normal (tolerance {math.degrees(tolerances.normal_rad):.3f}°)"
+        )
+        check.hit_ok = False
+    if errors["velocity_m_s"] > tolerances.velocity_m_s:
+        check.problems.append(
+            f"{at} the racket moves {errors['velocity_m_s']:.3f} m/s off the planned velocity "
+            f"(tolerance {tolerances.velocity_m_s * 1e3:.2f} mm/s)"
+        )
+        check.hit_ok = False
+    return check
+
+
+def inverse_dynamics(kinematics, q, qd, qdd) -> np.ndarray:
+    """Joint torques (N, joints) that produce q̈ at (q, q̇), gravity included."""
+    plant = kinematics.plant
+    context = plant.CreateDefaultContext()
+    forces = MultibodyForces(plant)
+    torques = []
+    for qi, vi, ai in zip(q, qd, qdd, strict=True):
+        plant.SetPositions(context, qi)
+        plant.SetVelocities(context, vi)
+        forces.SetZero()
+        plant.CalcForceElementsContribution(context, forces)
+        torques.append(plant.CalcInverseDynamics(context, ai, forces))
+    return np.array(torques)
