@@ -323,7 +323,8 @@ class BallSimulator(LeafSystem):
         offset = p - point
         distance = float(np.linalg.norm(offset))
         normal = offset / distance if distance > 0.0 else np.array([0.0, 0.0, 1.0])
-        free = ((p > self._table_lo) & (p < self._table_hi)).astype(float)
+        # On the boundary of a face (a ball exactly at an edge line) the face holds.
+        free = ((p >= self._table_lo) & (p <= self._table_hi)).astype(float)
         return _Contact(point, normal, free)
 
     def _contact_derivative(
@@ -413,6 +414,12 @@ class BallSimulator(LeafSystem):
                 events.append(_event(EventKind.ROLL, time, p, v_before, v, w_before, w, mode.value))
                 if mode == BallMode.ROLLING and self._at_rest(n, v):
                     events.append(_event(EventKind.REST, time, p, v, v, w, w))
+        if mode == BallMode.FLIGHT and v @ n < CONTACT_SPEED:
+            # Leaving the table slowly: start the flight just clear of it, so that its
+            # table witness starts positive and catches the next contact.
+            gap = float(np.linalg.norm(p - contact.point)) - self._radius
+            if gap < _LIFT_GAP:
+                p = contact.point + (self._radius + _LIFT_GAP) * n
         x_after = np.concatenate([p, v, w])
         return x_after, BallLog(mode, slip_direction, tuple(events))
 

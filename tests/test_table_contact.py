@@ -228,3 +228,10 @@ def test_heaviest_spin_accepted_runs(params):
 
 def test_params_fixture_unchanged():
     assert Params().table.restitution > 0
+
+
+def test_ball_on_the_end_line_rolling_inwards_stays_on_the_table(params):
+    """Found by the CLI property test: exactly on the edge line, the face holds."""
+    run = simulate_ball(state([1.37, 0, 0.02], [-1, 0, 0]), params, 0.5)
+    assert kinds(run)[0] == ("roll", "sliding")
+    assert deepest(run, params) < 1e-7
