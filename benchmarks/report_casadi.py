@@ -8,9 +8,9 @@ Written from the report (not from its code, which is not available here):
   Euler angles, velocity, angular velocity);
 - modes: flight until n1, table contact at n1, flight to n2, racket contact at n2,
   flight to N where the ball lands (N = 3 × 50 knots, as in the prototype of
-  REFERENCES.md);
+  docs/references.md);
 - dynamics x^{k+1} = f_k(x^k, h^k): one RK4 step of eq. 1, the reset map applied first
-  at k = n1 (table, DESIGN.md §2 with the rolling cap) and k = n2 (racket, DESIGN.md §2's
+  at k = n1 (table, docs/design.md §2 with the rolling cap) and k = n2 (racket, docs/design.md §2's
   corrected eqs. 9-17 with R from x_r's Euler angles, v_r its velocity);
 - guards: z^{n1} = r; the ball touches the face at n2 (p^{n2} = p_r + r n); z^N = r;
 - constraints: x^0 = x_IC; ‖r^{n2} − r_m‖ ≤ 0.6 (the workspace sphere, centred here on

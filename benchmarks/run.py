@@ -33,9 +33,9 @@ from benchmarks.common import RESULTS, machine
 from drake_tt import Params
 from drake_tt.ball_program import BallRequest, PlannerOptions, out_of_reach, plan_ball
 from drake_tt.incoming import InfeasibleRequest, predict_incoming
+from drake_tt.real_shots import load_shots
 from drake_tt.verification import verify_ball_plan
 
-DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "deepmind_rallies.json"
 # A realistic estimation update between two plans: a few mm and a few cm/s.
 UPDATE = np.array([0.003, -0.002, 0.004, 0.03, -0.02, 0.02, 0.0, 0.0, 0.0])
 REAL_SHOT_TARGET = np.array([0.9, 0.0])
@@ -229,30 +229,7 @@ def scaling(requests, quick: bool) -> list[dict]:
 
 def load_real_shots(count: int, seed: int = 2025) -> list[np.ndarray]:
     """A seeded sample of rally states towards the robot, in drake_tt's frame."""
-    records = json.loads(DATA.read_text())
-    towards = [r for r in records if r["vel_y"] < 0]
-    rng = np.random.default_rng(seed)
-    chosen = rng.choice(len(towards), size=min(count, len(towards)), replace=False)
-    states = []
-    for i in sorted(chosen):
-        r = towards[i]
-        # Their frame: y along the table; ours: x along it (a proper rotation about z).
-        states.append(
-            np.array(
-                [
-                    r["pos_y"],
-                    -r["pos_x"],
-                    r["pos_z"],
-                    r["vel_y"],
-                    -r["vel_x"],
-                    r["vel_z"],
-                    r["w_vel_y"],
-                    -r["w_vel_x"],
-                    r["w_vel_z"],
-                ]
-            )
-        )
-    return states
+    return [shot.state for shot in load_shots("rallies", count, seed)]
 
 
 _WORKER_KINEMATICS = None

@@ -1,4 +1,4 @@
-"""The kinematic arm trajectory optimisation (report §III-C, DESIGN.md §4).
+"""The kinematic arm trajectory optimisation (report §III-C, docs/design.md §4).
 
 The arm starts at its current joint state when the ball is announced (t = 0), must have
 the racket's face centre at the planned point, its normal along the planned normal and

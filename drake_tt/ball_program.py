@@ -1,4 +1,4 @@
-"""The free-time hybrid ball trajectory optimisation (report §III-B, DESIGN.md §4).
+"""The free-time hybrid ball trajectory optimisation (report §III-B, docs/design.md §4).
 
 Given the incoming ball's state, a target point on the opponent's half and a flight time
 after the hit, find where, when and how the racket must meet the ball: its face centre,
@@ -16,7 +16,7 @@ Mode sequence: flight → table (our half) → flight → racket → flight → 
     map's from AutoDiffXd through :func:`physics.racket_bounce`.
 ``report``
     The report's formulation: every knot of every phase is a decision variable, with
-    RK4 defect constraints (one step length per phase, DESIGN.md §4), reset-map and
+    RK4 defect constraints (one step length per phase, docs/design.md §4), reset-map and
     guard constraints at the phase boundaries. See :mod:`drake_tt.report_program`.
 
 Costs (named, weighted in :class:`CostWeights`): 10 ‖p_land,xy − goal‖² and
@@ -37,6 +37,7 @@ from pydrake.math import RollPitchYaw, RollPitchYaw_, RotationMatrix, RotationMa
 from pydrake.math import cos as _cos
 from pydrake.math import sin as _sin
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
+from threadpoolctl import threadpool_limits
 
 from drake_tt import flight, physics
 from drake_tt.incoming import IncomingBall, InfeasibleRequest, predict_incoming
@@ -682,7 +683,21 @@ def plan_ball(
     warm_start: BallPlan | None = None,
 ) -> BallPlan:
     """Plans the racket's hit for ``request``; never raises for an impossible request —
-    the plan's status and message say what happened."""
+    the plan's status and message say what happened.
+
+    The solve runs with numpy's BLAS on one thread: its matrices are small, and on a
+    2-core machine BLAS threads competing with the solver made the report formulation
+    6-8x slower (measured)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _plan_ball(request, params, options, warm_start)
+
+
+def _plan_ball(
+    request: BallRequest,
+    params: Params,
+    options: PlannerOptions | None,
+    warm_start: BallPlan | None,
+) -> BallPlan:
     options = options or PlannerOptions()
     started = time.perf_counter()
     try:

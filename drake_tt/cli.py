@@ -557,6 +557,15 @@ def _print_plan(plan) -> None:
             f"{plan.request.flight_time} s)"
         )
 
+        def csv(v):
+            return ",".join(f"{x:.6f}" for x in v)
+
+        print(
+            "  this racket in `drake-tt simulate`: "
+            f"--racket-position {csv(h.racket_position)} --racket-normal {csv(h.racket_normal)} "
+            f"--racket-velocity {csv(h.racket_velocity)} --racket-time {h.time:.6f}"
+        )
+
 
 def _run_plan_with_arm(args, request, params, options) -> int:
     from drake_tt.rally import plan_rally

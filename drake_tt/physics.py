@@ -1,4 +1,4 @@
-"""Ball physics: flight, table bounce and racket bounce (DESIGN.md §2).
+"""Ball physics: flight, table bounce and racket bounce (docs/design.md §2).
 
 Each function is written once and works with ``float``, ``AutoDiffXd`` and
 ``symbolic.Expression`` scalars alike: only ``@``, arithmetic and ``pydrake.math``
@@ -21,7 +21,7 @@ from pydrake.math import sqrt as _sqrt
 from drake_tt.params import BallParams, Params
 
 # The contact point stops slipping at alpha = 2/5 for a thin shell (I = 2/3 m r^2); the
-# table model caps alpha there (DESIGN.md §2). Larger alpha would reverse the slip.
+# table model caps alpha there (docs/design.md §2). Larger alpha would reverse the slip.
 ROLLING_ALPHA = 0.4
 
 # Regularises |v_T| in the table's alpha so that zero slip takes the rolling branch with
@@ -136,7 +136,7 @@ def racket_bounce(
     racket_point_velocity: Array,
     params: Params,
 ) -> tuple[Array, Array]:
-    """Eqs. 9–17 as corrected in DESIGN.md §2: the table map in the racket frame R.
+    """Eqs. 9–17 as corrected in docs/design.md §2: the table map in the racket frame R.
 
     ``R_WR`` is the racket's orientation (its z axis is the face normal, pointing at the
     ball); ``racket_point_velocity`` is the world velocity of the racket point touching the

@@ -2,7 +2,7 @@
 
 Four phases of ``report_knots`` RK4 steps each — incoming (start → table bounce), approach
 (bounce → hit), return (hit → net plane), descent (net plane → landing) — with one free
-step length per phase (DESIGN.md §4: one per knot gave ~6x more iterations), the racket's
+step length per phase (docs/design.md §4: one per knot gave ~6x more iterations), the racket's
 face angles and velocity at the hit. Constraints, all named:
 
 - ``initial_state``: the first knot is the measured ball;

@@ -119,7 +119,7 @@ def test_impossible_incoming_balls_fail_with_the_reason(params, state, reason):
 
 
 def test_the_reports_literal_cost_lands_off_target(params):
-    """DESIGN.md §4: the report's ||x_r||^2 pulls the hit towards the origin; on the
+    """docs/design.md §4: the report's ||x_r||^2 pulls the hit towards the origin; on the
     report's own scenario it leaves the return far from an attainable target."""
     request = BallRequest(
         np.array([1.5, 0.5, 0.25, -4.0, 0.0, 3.0, 0, 0, 0]), np.array([1.2, -0.5]), 0.4

@@ -26,6 +26,14 @@ def test_scene_screenshot_writes_the_replay(tmp_path):
     assert (tmp_path / "scene.html").stat().st_size > 100_000
 
 
+def test_every_example_takes_quick():
+    for script in sorted(EXAMPLES.glob("*.py")):
+        result = subprocess.run(
+            [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
+        )
+        assert result.returncode == 0 and "--quick" in result.stdout, script.name
+
+
 def test_fig5_sidespin_curves_left(tmp_path):
     out = run_example("fig5_sidespin.py", tmp_path, "--quick")
     data = json.loads((tmp_path / "fig5_sidespin.json").read_text())

@@ -20,7 +20,7 @@ from drake_tt.scene import (
     models_dir,
 )
 
-# KUKA KR 6 R900 sixx (REFERENCES.md), degrees and degrees per second.
+# KUKA KR 6 R900 sixx (docs/references.md), degrees and degrees per second.
 RANGES_DEG = [(-170, 170), (-190, 45), (-120, 156), (-185, 185), (-120, 120), (-350, 350)]
 SPEEDS_DEG = [360, 300, 360, 381, 388, 615]
 
@@ -76,7 +76,7 @@ def _transform(R=None, p=(0.0, 0.0, 0.0)):
 
 
 def hand_forward_kinematics(q):
-    """The arm's geometry written out from KUKA's offsets (REFERENCES.md) and the racket
+    """The arm's geometry written out from KUKA's offsets (docs/references.md) and the racket
     frame's documentation in racket.urdf, independently of the URDF files."""
     chain = [
         ((0, 0, 0.400), (0, 0, -1)),  # A1 about -z, 0.400 m above the base

@@ -1,4 +1,4 @@
-"""The ball model of DESIGN.md §2 checked as physics: invariants, limits, scalar types."""
+"""The ball model of docs/design.md §2 checked as physics: invariants, limits, scalar types."""
 
 import dataclasses
 import math
@@ -66,7 +66,7 @@ def test_terminal_speed_is_sqrt_g_over_kd(params):
         x = physics.rk4_step(x, 0.01, params)
     terminal = math.sqrt(params.gravity / params.ball.drag_coefficient)
     assert abs(np.linalg.norm(x[3:6]) - terminal) < 1e-6 * terminal
-    assert 8.3 < terminal < 8.6  # REFERENCES.md: 8.3-8.6 m/s
+    assert 8.3 < terminal < 8.6  # docs/references.md: 8.3-8.6 m/s
 
 
 def test_magnus_force_is_perpendicular_to_velocity(params):
