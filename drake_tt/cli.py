@@ -311,8 +311,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _finite(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by null: JSON has no such numbers."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
 def _write_json(destination: str, payload: dict[str, Any]) -> None:
-    text = json.dumps(payload, indent=None, separators=(",", ":"))
+    text = json.dumps(_finite(payload), indent=None, separators=(",", ":"), allow_nan=False)
     if destination == "-":
         sys.stdout.write(text + "\n")
     else:

@@ -242,6 +242,18 @@ class BallSimulator(LeafSystem):
         # 1 + m r^2 / I: how much harder a rolling ball is to accelerate than a sliding one.
         self._rolling_factor = 1.0 + ball.mass * ball.radius**2 / ball.inertia
         self._spin_gain = ball.mass * ball.radius / ball.inertia
+        self._kernel_constants = (
+            tuple(self._table_lo.tolist()),
+            tuple(self._table_hi.tolist()),
+            ball.radius,
+            params.gravity,
+            ball.drag_coefficient,
+            ball.magnus_coefficient,
+            params.table.friction,
+            self._rolling_factor,
+            self._spin_gain,
+            _CONSTRAINT_RATE,
+        )
         self.DeclareContinuousState(BALL_STATE_SIZE)
         self._log_index = self.DeclareAbstractState(AbstractValue.Make(BallLog()))
         self._racket_port = self.DeclareVectorInputPort("racket_state", RACKET_STATE_SIZE)
@@ -328,6 +340,19 @@ class BallSimulator(LeafSystem):
         return _Contact(point, normal, free)
 
     def _contact_derivative(
+        self, x: np.ndarray, mode: BallMode, slip_direction=(0.0, 0.0, 0.0)
+    ) -> tuple[np.ndarray, float]:
+        """:meth:`contact_derivative_reference` in scalar arithmetic (~10x faster; the
+        tests hold the two equal)."""
+        xdot, normal_force = _contact_kernel(
+            tuple(x.tolist()),
+            mode == BallMode.SLIDING,
+            tuple(slip_direction),
+            self._kernel_constants,
+        )
+        return np.array(xdot), normal_force
+
+    def contact_derivative_reference(
         self, x: np.ndarray, mode: BallMode, slip_direction=(0.0, 0.0, 0.0)
     ) -> tuple[np.ndarray, float]:
         """ẋ of a ball held on the table, and the normal force per unit mass N (m/s²).
@@ -577,6 +602,51 @@ class BallSimulator(LeafSystem):
         log = self.log(context)
         log = replace(log, events=log.events + (_event(kind, context.get_time(), p, v, v, w, w),))
         return self._write(state, x, log)
+
+
+def _contact_kernel(x, sliding, slip_direction, constants):
+    """The contact dynamics of :meth:`BallSimulator.contact_derivative_reference` on
+    plain floats: (ẋ as a tuple of 9, the normal force per unit mass)."""
+    lo, hi, r, g, k_d, k_m, mu, rolling_factor, spin_gain, beta = constants
+    p, v, w = x[0:3], x[3:6], x[6:9]
+    c = [min(max(p[i], lo[i]), hi[i]) for i in range(3)]
+    d = [p[i] - c[i] for i in range(3)]
+    dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    n = [d[i] / dist for i in range(3)] if dist > 0.0 else [0.0, 0.0, 1.0]
+    free = [1.0 if lo[i] <= p[i] <= hi[i] else 0.0 for i in range(3)]
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    a_free = [
+        -k_d * speed * v[0] + k_m * (w[1] * v[2] - w[2] * v[1]),
+        -k_d * speed * v[1] + k_m * (w[2] * v[0] - w[0] * v[2]),
+        -g - k_d * speed * v[2] + k_m * (w[0] * v[1] - w[1] * v[0]),
+    ]
+    v_n = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    across = [(v[i] - v_n * n[i]) * (1.0 - free[i]) for i in range(3)]
+    n_dot = [a / r for a in across]
+    a_n = a_free[0] * n[0] + a_free[1] * n[1] + a_free[2] * n[2]
+    across2 = across[0] ** 2 + across[1] ** 2 + across[2] ** 2
+    normal_force = -across2 / r - a_n - 2.0 * beta * v_n - beta * beta * (dist - r)
+    if sliding:
+        s_n = slip_direction[0] * n[0] + slip_direction[1] * n[1] + slip_direction[2] * n[2]
+        s = [slip_direction[i] - s_n * n[i] for i in range(3)]
+        size = math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
+        scale = -mu * max(normal_force, 0.0) / size if size > 0.0 else 0.0
+        f = [scale * s[i] for i in range(3)]
+    else:
+        need = [
+            r * (w[1] * n_dot[2] - w[2] * n_dot[1]) - a_free[0],
+            r * (w[2] * n_dot[0] - w[0] * n_dot[2]) - a_free[1],
+            r * (w[0] * n_dot[1] - w[1] * n_dot[0]) - a_free[2],
+        ]
+        need_n = need[0] * n[0] + need[1] * n[1] + need[2] * n[2]
+        f = [(need[i] - need_n * n[i]) / rolling_factor for i in range(3)]
+    a = [a_free[i] + normal_force * n[i] + f[i] for i in range(3)]
+    w_dot = [
+        -spin_gain * (n[1] * f[2] - n[2] * f[1]),
+        -spin_gain * (n[2] * f[0] - n[0] * f[2]),
+        -spin_gain * (n[0] * f[1] - n[1] * f[0]),
+    ]
+    return (v[0], v[1], v[2], a[0], a[1], a[2], w_dot[0], w_dot[1], w_dot[2]), normal_force
 
 
 def _event(kind, time, p, v_before, v_after, w_before, w_after, detail="") -> ContactEvent:

@@ -224,7 +224,8 @@ PARAM_TEXTS = [
 
 def _vector(data, low, high, size=3):
     """Mostly a plausible vector, sometimes anything at all."""
-    if data.draw(st.integers(0, 3)) == 0:
+    # (Hypothesis leans towards small draws: the odd branch is the largest value.)
+    if data.draw(st.integers(0, 3)) == 3:
         return data.draw(token)
     values = data.draw(st.lists(st.floats(low, high), min_size=size, max_size=size))
     return ",".join(repr(x) for x in values)
@@ -234,7 +235,7 @@ def _simulate_args(data, folder):
     position = data.draw(
         st.sampled_from(["1.2,0.1,0.3", "0.5,0,0.02", "1.37,0,0.02", "0.5,0,-0.1", "-1,0,1"])
     )
-    if data.draw(st.integers(0, 4)) == 0:
+    if data.draw(st.integers(0, 4)) == 4:
         position = data.draw(token)
     args = ["simulate", "--position", position, "--velocity", _vector(data, -8, 8)]
     if data.draw(st.booleans()):
@@ -311,6 +312,8 @@ def test_random_input_never_breaks_the_command(folder, capsys):
         assert elapsed < 60.0, (args, elapsed)
         if code == 2:
             assert len(err.strip().splitlines()) == 1, (args, err)
+            if os.environ.get("DRAKE_TT_SHOW_ERRORS"):
+                print(err.strip()[:100], file=sys.__stderr__)
         tried["exit"][code] += 1
         tried[args[0]] += 1
         for name in os.listdir(folder):

@@ -235,3 +235,22 @@ def test_ball_on_the_end_line_rolling_inwards_stays_on_the_table(params):
     run = simulate_ball(state([1.37, 0, 0.02], [-1, 0, 0]), params, 0.5)
     assert kinds(run)[0] == ("roll", "sliding")
     assert deepest(run, params) < 1e-7
+
+
+def test_fast_contact_dynamics_equal_the_reference(params):
+    """The scalar kernel the simulator integrates against the numpy reference, on the
+    surface, past an edge and past a corner, sliding and rolling."""
+    from drake_tt.simulator import BallMode
+
+    ball = BallSimulator(params)
+    rng = np.random.default_rng(3)
+    r, half = params.ball.radius, params.geometry.half_length
+    points = [[0.3, 0.2, r], [half + 0.01, 0.1, 0.017], [half + 0.01, 0.77, 0.012]]
+    for p in points:
+        for mode in (BallMode.SLIDING, BallMode.ROLLING):
+            x = np.concatenate([p, rng.normal(0, 2, 3), rng.normal(0, 80, 3)])
+            slip = tuple(rng.normal(size=3))
+            fast, n_fast = ball._contact_derivative(x, mode, slip)
+            reference, n_reference = ball.contact_derivative_reference(x, mode, slip)
+            np.testing.assert_allclose(fast, reference, rtol=1e-12, atol=1e-12)
+            assert n_fast == pytest.approx(n_reference, rel=1e-12, abs=1e-12)
