@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from benchmarks.common import RESULTS  # noqa: E402
-from drake_tt.plots import draw_table_top  # noqa: E402
+from drake_tt.output.plots import draw_table_top  # noqa: E402
 
 CREDIT = "real shots: D'Ambrosio et al., ICRA 2025 (CC-BY 4.0)"
 

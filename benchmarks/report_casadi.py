@@ -30,8 +30,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from drake_tt import flight
-from drake_tt.ball_program import (
+from drake_tt.core import flight
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_program import (
     AZIMUTH,
     ELEVATION,
     T_FLIGHT,
@@ -42,9 +43,8 @@ from drake_tt.ball_program import (
     ShootingProgram,
     racket_rotation,
 )
-from drake_tt.incoming import predict_incoming
-from drake_tt.params import Params
-from drake_tt.scene import HITTING_VOLUME
+from drake_tt.robot.scene import HITTING_VOLUME
+from drake_tt.sim.incoming import predict_incoming
 
 KNOTS_PER_PHASE = 50
 
@@ -203,7 +203,7 @@ def _initial_guess(request, params, n) -> np.ndarray:
     decision vector [vec(X), h, x_r]."""
     from pydrake.math import RollPitchYaw, RotationMatrix
 
-    from drake_tt import physics
+    from drake_tt.core import physics
 
     incoming = predict_incoming(request.initial_state, params)
     shooting = ShootingProgram(request, params, PlannerOptions(), incoming)

@@ -31,10 +31,10 @@ import numpy as np
 
 from benchmarks.common import RESULTS, machine
 from drake_tt import Params
-from drake_tt.ball_program import BallRequest, PlannerOptions, out_of_reach, plan_ball
-from drake_tt.incoming import InfeasibleRequest, predict_incoming
-from drake_tt.real_shots import load_shots
-from drake_tt.verification import verify_ball_plan
+from drake_tt.evaluation.real_shots import load_shots
+from drake_tt.planning.ball_program import BallRequest, PlannerOptions, out_of_reach, plan_ball
+from drake_tt.planning.verification import verify_ball_plan
+from drake_tt.sim.incoming import InfeasibleRequest, predict_incoming
 
 # A realistic estimation update between two plans: a few mm and a few cm/s.
 UPDATE = np.array([0.003, -0.002, 0.004, 0.03, -0.02, 0.02, 0.0, 0.0, 0.0])
@@ -86,8 +86,8 @@ def _summary(values) -> dict:
 
 
 def speed(requests, params) -> dict:
-    from drake_tt.arm_program import plan_arm
-    from drake_tt.scene import ArmKinematics
+    from drake_tt.planning.arm_program import plan_arm
+    from drake_tt.robot.scene import ArmKinematics
 
     kinematics = ArmKinematics()
     out = {}
@@ -236,8 +236,8 @@ _WORKER_KINEMATICS = None
 
 
 def _real_shot_job(state):
-    from drake_tt.rally import plan_rally
-    from drake_tt.scene import ArmKinematics
+    from drake_tt.control.rally import plan_rally
+    from drake_tt.robot.scene import ArmKinematics
 
     global _WORKER_KINEMATICS
     if _WORKER_KINEMATICS is None:  # parse the models once per worker process

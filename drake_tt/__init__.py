@@ -1,12 +1,11 @@
 """drake_tt: a Drake-based planner and simulator for a table-tennis-playing robot arm.
 
-The layers, bottom up: :mod:`drake_tt.params` (parameters), :mod:`drake_tt.physics`
-(ball flight and bounce maps, scalar-agnostic), :mod:`drake_tt.simulator` (the ball
-``LeafSystem``), and :mod:`drake_tt.cli` (the ``drake-tt`` command).
+The layers, bottom up: :mod:`drake_tt.core.params` (parameters), :mod:`drake_tt.core.physics`
+(ball flight and bounce maps, scalar-agnostic), :mod:`drake_tt.sim.simulator` (the ball
+``LeafSystem``), and :mod:`drake_tt.app.cli` (the ``drake-tt`` command).
 """
 
-from drake_tt.ball_program import BallPlan, BallRequest, PlannerOptions, plan_ball
-from drake_tt.params import (
+from drake_tt.core.params import (
     BallParams,
     ParameterError,
     Params,
@@ -15,7 +14,7 @@ from drake_tt.params import (
     TableParams,
     load_params,
 )
-from drake_tt.physics import (
+from drake_tt.core.physics import (
     ball_state_derivative,
     flight_acceleration,
     kinetic_energy,
@@ -23,7 +22,8 @@ from drake_tt.physics import (
     rk4_step,
     table_bounce,
 )
-from drake_tt.simulator import (
+from drake_tt.planning.ball_program import BallPlan, BallRequest, PlannerOptions, plan_ball
+from drake_tt.sim.simulator import (
     BallRun,
     BallSimulator,
     ConstantVelocityRacket,

@@ -2,6 +2,6 @@
 
 import sys
 
-from drake_tt.cli import main
+from drake_tt.app.cli import main
 
 sys.exit(main())

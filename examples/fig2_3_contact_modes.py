@@ -13,11 +13,11 @@ import sys
 import numpy as np
 
 from drake_tt import Params
-from drake_tt.plots import Trace, plot_traces
-from drake_tt.rally import plan_rally
-from drake_tt.reporting import example_parser, step, write_json
-from drake_tt.scenarios import STANDARD
-from drake_tt.visualization import SceneReplay, start_meshcat
+from drake_tt.control.rally import plan_rally
+from drake_tt.evaluation.reporting import example_parser, step, write_json
+from drake_tt.evaluation.scenarios import STANDARD
+from drake_tt.output.plots import Trace, plot_traces
+from drake_tt.output.visualization import SceneReplay, start_meshcat
 
 COLORS = {
     "incoming": "tab:purple",

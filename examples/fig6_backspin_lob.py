@@ -12,9 +12,9 @@ import sys
 import numpy as np
 
 from drake_tt import Params, simulate_ball
-from drake_tt.plots import Trace, plot_traces
-from drake_tt.reporting import example_parser, step, write_json
-from drake_tt.visualization import write_ball_replay
+from drake_tt.evaluation.reporting import example_parser, step, write_json
+from drake_tt.output.plots import Trace, plot_traces
+from drake_tt.output.visualization import write_ball_replay
 
 
 def main(argv: list[str] | None = None) -> int:

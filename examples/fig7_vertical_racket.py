@@ -13,10 +13,10 @@ import sys
 import numpy as np
 
 from drake_tt import Params, RacketState, simulate_ball
-from drake_tt.physics import frame_from_normal
-from drake_tt.plots import Trace, plot_traces
-from drake_tt.reporting import example_parser, step, write_json
-from drake_tt.visualization import write_ball_replay
+from drake_tt.core.physics import frame_from_normal
+from drake_tt.evaluation.reporting import example_parser, step, write_json
+from drake_tt.output.plots import Trace, plot_traces
+from drake_tt.output.visualization import write_ball_replay
 
 RACKET = RacketState(position=np.array([-1.6, 0.0, 0.25]), rotation=frame_from_normal([1, 0, 0]))
 START = np.array([-0.9, 0.0, 0.25, -5.0, 0.0, 0.6])

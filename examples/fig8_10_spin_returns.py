@@ -11,8 +11,8 @@ from __future__ import annotations
 import sys
 
 from drake_tt import Params
-from drake_tt.experiments import print_spin_table, run_spin_experiment
-from drake_tt.reporting import example_parser
+from drake_tt.evaluation.experiments import print_spin_table, run_spin_experiment
+from drake_tt.evaluation.reporting import example_parser
 
 
 def main(argv: list[str] | None = None) -> int:

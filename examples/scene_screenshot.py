@@ -8,8 +8,8 @@ import sys
 import numpy as np
 
 from drake_tt import Params, simulate_ball
-from drake_tt.reporting import example_parser
-from drake_tt.visualization import SceneReplay, render_html, start_meshcat
+from drake_tt.evaluation.reporting import example_parser
+from drake_tt.output.visualization import SceneReplay, render_html, start_meshcat
 
 
 def main(argv: list[str] | None = None) -> int:

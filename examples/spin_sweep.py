@@ -16,9 +16,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drake_tt import Params  # noqa: E402
-from drake_tt.ball_program import plan_ball  # noqa: E402
-from drake_tt.reporting import example_parser, step, write_json  # noqa: E402
-from drake_tt.scenarios import SPIN_EXPERIMENT_BALL, SPIN_EXPERIMENT_TARGET, Scenario  # noqa: E402
+from drake_tt.evaluation.reporting import example_parser, step, write_json  # noqa: E402
+from drake_tt.evaluation.scenarios import SPIN_EXPERIMENT_BALL, SPIN_EXPERIMENT_TARGET, Scenario  # noqa: E402
+from drake_tt.planning.ball_program import plan_ball  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

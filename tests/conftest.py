@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from drake_tt.params import Params
+from drake_tt.core.params import Params
 
 
 @pytest.fixture

@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from drake_tt.arm_program import check_arm_plan
-from drake_tt.ball_program import BallRequest
-from drake_tt.cli import main
-from drake_tt.rally import RallyStatus, plan_rally
-from drake_tt.scenarios import ARM_LIMITED, BACKSPIN, STANDARD, TOPSPIN
-from drake_tt.scene import ArmKinematics
+from drake_tt.app.cli import main
+from drake_tt.control.rally import RallyStatus, plan_rally
+from drake_tt.evaluation.scenarios import ARM_LIMITED, BACKSPIN, STANDARD, TOPSPIN
+from drake_tt.planning.arm_program import check_arm_plan
+from drake_tt.planning.ball_program import BallRequest
+from drake_tt.robot.scene import ArmKinematics
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def kinematics():
 
 @pytest.fixture(scope="module")
 def rallies(kinematics):
-    from drake_tt.params import Params
+    from drake_tt.core.params import Params
 
     params = Params()
     return {s.name: plan_rally(s.request(), params, kinematics=kinematics) for s in STANDARD}

@@ -6,16 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from drake_tt.ball_program import (
-    FAILED,
-    NEAREST_FEASIBLE,
-    SOLVED,
-    BallRequest,
-    PlannerOptions,
-    plan_ball,
-)
-from drake_tt.cli import main
-from drake_tt.scenarios import (
+from drake_tt.app.cli import main
+from drake_tt.evaluation.scenarios import (
     BACKSPIN,
     SPIN_EXPERIMENT_BALL,
     SPIN_EXPERIMENT_TARGET,
@@ -23,7 +15,15 @@ from drake_tt.scenarios import (
     TOPSPIN,
     Scenario,
 )
-from drake_tt.verification import check_plan, verify_ball_plan
+from drake_tt.planning.ball_program import (
+    FAILED,
+    NEAREST_FEASIBLE,
+    SOLVED,
+    BallRequest,
+    PlannerOptions,
+    plan_ball,
+)
+from drake_tt.planning.verification import check_plan, verify_ball_plan
 
 NO_SPIN = Scenario(
     "no_spin", **SPIN_EXPERIMENT_BALL, spin=(0.0, 0.0, 0.0), **SPIN_EXPERIMENT_TARGET
@@ -45,7 +45,7 @@ def test_backspin_meets_an_open_face_and_topspin_a_closed_one(params, solver):
 
 @pytest.fixture(scope="module")
 def standard_plans():
-    from drake_tt.params import Params
+    from drake_tt.core.params import Params
 
     params = Params()
     return [(s, plan_ball(s.request(), params)) for s in STANDARD]

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from drake_tt.cli import main
+from drake_tt.app.cli import main
 
 BALL = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5", "--spin", "0,-60,20"]
 

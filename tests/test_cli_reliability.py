@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drake_tt.cli import main
+from drake_tt.app.cli import main
 
 BALL = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5"]
 PLAN = ["plan", "--no-arm", *BALL, "--spin", "0,-60,0", "--target", "0.9,-0.3", "--time", "0.45"]

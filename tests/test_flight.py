@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from drake_tt import flight, physics
+from drake_tt.core import flight, physics
 
 
 def random_states(rng, n):

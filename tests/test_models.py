@@ -11,7 +11,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tt.scene import (
+from drake_tt.robot.scene import (
     ARM_BASE_POSITION,
     HITTING_VOLUME,
     HOME_Q,

@@ -11,8 +11,8 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.symbolic import Evaluate, Variable
 
-from drake_tt import physics
-from drake_tt.params import Params
+from drake_tt.core import physics
+from drake_tt.core.params import Params
 
 finite = dict(allow_nan=False, allow_infinity=False)
 velocity_xy = st.floats(-25.0, 25.0, **finite)
@@ -176,7 +176,7 @@ def test_table_matrices_equal_the_impulse_form(vx, vy, vz, wx, wy, wz):
 
 def test_itff_drop_test_bounces_to_23_cm(params):
     """ITTF 2.3.7: dropped from 30 cm onto the table, the ball bounces to about 23 cm."""
-    from drake_tt.simulator import simulate_ball
+    from drake_tt.sim.simulator import simulate_ball
 
     r = params.ball.radius
     run = simulate_ball(np.array([0.5, 0.0, 0.30 + r, 0, 0, 0, 0, 0, 0]), params, 0.8)

@@ -41,7 +41,7 @@ def test_cited_design_sections_exist():
 
 
 def test_shipped_shots_load_in_our_frame_with_their_credit():
-    from drake_tt.real_shots import CREDIT, load_shots
+    from drake_tt.evaluation.real_shots import CREDIT, load_shots
 
     readme = (ROOT / "data" / "README.md").read_text()
     assert "CC BY 4.0" in readme and "D'Ambrosio" in readme and "D'Ambrosio" in CREDIT
@@ -58,9 +58,9 @@ def test_the_ball_program_solves_with_one_blas_thread(monkeypatch):
     slower on 2 cores)."""
     from threadpoolctl import threadpool_info
 
-    from drake_tt import ball_program
-    from drake_tt.params import Params
-    from drake_tt.scenarios import TOPSPIN
+    from drake_tt.core.params import Params
+    from drake_tt.evaluation.scenarios import TOPSPIN
+    from drake_tt.planning import ball_program
 
     seen = []
     original = ball_program.predict_incoming

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from drake_tt import physics
-from drake_tt.physics import frame_from_normal
-from drake_tt.simulator import RacketState, simulate_ball
+from drake_tt.core import physics
+from drake_tt.core.physics import frame_from_normal
+from drake_tt.sim.simulator import RacketState, simulate_ball
 
 
 def state(p, v, w=(0.0, 0.0, 0.0)):

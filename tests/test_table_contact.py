@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from drake_tt.geometry import table_top_box
-from drake_tt.params import Params
-from drake_tt.physics import frame_from_normal
-from drake_tt.simulator import (
+from drake_tt.core.geometry import table_top_box
+from drake_tt.core.params import Params
+from drake_tt.core.physics import frame_from_normal
+from drake_tt.sim.simulator import (
     CONTACT_SPEED,
     MAX_BALL_SPEED,
     MAX_RACKET_SPEED,
@@ -240,7 +240,7 @@ def test_ball_on_the_end_line_rolling_inwards_stays_on_the_table(params):
 def test_fast_contact_dynamics_equal_the_reference(params):
     """The scalar kernel the simulator integrates against the numpy reference, on the
     surface, past an edge and past a corner, sliding and rolling."""
-    from drake_tt.simulator import BallMode
+    from drake_tt.sim.simulator import BallMode
 
     ball = BallSimulator(params)
     rng = np.random.default_rng(3)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from drake_tt import Params, simulate_ball
-from drake_tt.cli import main
-from drake_tt.visualization import ReplayOptions, SceneReplay, render_html, start_meshcat
+from drake_tt.app.cli import main
+from drake_tt.output.visualization import ReplayOptions, SceneReplay, render_html, start_meshcat
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

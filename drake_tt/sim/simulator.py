@@ -1,9 +1,9 @@
 """The ball simulator: a Drake ``LeafSystem`` with witness functions for every contact.
 
-The ball flies by eq. 1 (:func:`drake_tt.physics.flight_acceleration`) as continuous
+The ball flies by eq. 1 (:func:`drake_tt.core.physics.flight_acceleration`) as continuous
 state. Witness functions find each contact to within ~10 ns (Drake isolates witness zeros
 to 1 % of the context's accuracy) and unrestricted-update events apply the reset maps of
-:mod:`drake_tt.physics`.
+:mod:`drake_tt.core.physics`.
 
 Besides flight the ball has two contact modes on the table (``docs/design.md`` §3): a
 bounce whose normal speed after the reset is below :data:`CONTACT_SPEED` (or restitution
@@ -40,9 +40,9 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_tt import physics
-from drake_tt.geometry import disc_distance, net_box, table_top_box
-from drake_tt.params import Params
+from drake_tt.core import physics
+from drake_tt.core.geometry import disc_distance, net_box, table_top_box
+from drake_tt.core.params import Params
 
 BALL_STATE_SIZE = 9
 RACKET_STATE_SIZE = 13

@@ -84,7 +84,7 @@ class HitTolerances:
 
 @lru_cache(maxsize=4)
 def _fresh_kinematics():
-    from drake_tt.scene import ArmKinematics
+    from drake_tt.robot.scene import ArmKinematics
 
     return ArmKinematics()
 

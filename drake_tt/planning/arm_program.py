@@ -36,9 +36,9 @@ from pydrake.planning import KinematicTrajectoryOptimization
 from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
-from drake_tt.arm_check import HitTolerances, check_stroke, inverse_dynamics
-from drake_tt.ball_program import RacketHit
-from drake_tt.scene import HOME_Q, ArmKinematics, models_dir
+from drake_tt.planning.ball_program import RacketHit
+from drake_tt.robot.arm_check import HitTolerances, check_stroke, inverse_dynamics
+from drake_tt.robot.scene import HOME_Q, ArmKinematics, models_dir
 
 
 class ArmStatus(str, enum.Enum):

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drake_tt.params import TableGeometry  # noqa: E402
+from drake_tt.core.params import TableGeometry  # noqa: E402
 
 
 @dataclass

@@ -19,11 +19,12 @@ from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, Saturation, TrajectorySource
 
-from drake_tt.arm_program import ArmPlan
-from drake_tt.ball_program import BallPlan
-from drake_tt.params import Params
-from drake_tt.scene import ArmKinematics, Scene, add_scene, make_arm_plant
-from drake_tt.simulator import (
+from drake_tt.core.params import Params
+from drake_tt.planning.arm_program import ArmPlan
+from drake_tt.planning.ball_program import BallPlan
+from drake_tt.planning.verification import landing_after_hit
+from drake_tt.robot.scene import ArmKinematics, Scene, add_scene, make_arm_plant
+from drake_tt.sim.simulator import (
     DEFAULT_ACCURACY,
     MAX_RACKET_SPEED,
     RACKET_STATE_SIZE,
@@ -34,7 +35,6 @@ from drake_tt.simulator import (
     collect_ball_run,
     resolving_max_step,
 )
-from drake_tt.verification import landing_after_hit
 
 # Tracking gains (per joint): natural frequency 30 rad/s, critically damped. With the
 # exact model's inverse dynamics and the planned acceleration fed forward, the gains only
@@ -44,7 +44,7 @@ KP, KD, KI = 900.0, 60.0, 0.0
 
 class RacketStateFromPlant(LeafSystem):
     """Input ``plant_state`` [q, v] (12); output ``racket_state`` (13, as
-    :class:`drake_tt.simulator.RacketState`): the racket frame's actual pose and velocity."""
+    :class:`drake_tt.sim.simulator.RacketState`): the racket frame's actual pose and velocity."""
 
     def __init__(self, scene: Scene):
         super().__init__()

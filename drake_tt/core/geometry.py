@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_tt.params import TableGeometry
+from drake_tt.core.params import TableGeometry
 
 
 @dataclass(frozen=True)

@@ -160,7 +160,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def _checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
     """The ball state of --position/--velocity/--spin, checked against the scene, and the
     output paths checked writable — before any work is done."""
-    from drake_tt.simulator import validate_initial_state
+    from drake_tt.sim.simulator import validate_initial_state
 
     state = np.concatenate([args.position, args.velocity, args.spin])
     try:
@@ -171,7 +171,7 @@ def _checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
 
 
 def _add_ball_state(parser: argparse.ArgumentParser) -> None:
-    from drake_tt.simulator import MAX_BALL_SPEED, MAX_SPIN
+    from drake_tt.sim.simulator import MAX_BALL_SPEED, MAX_SPIN
 
     parser.add_argument(
         "--position", required=True, type=_vector(3), metavar="X,Y,Z", help="ball centre, m"
@@ -193,7 +193,7 @@ def _add_ball_state(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from drake_tt.simulator import MAX_RACKET_SPEED
+    from drake_tt.sim.simulator import MAX_RACKET_SPEED
 
     parser = _Parser(
         prog="drake-tt",
@@ -332,9 +332,9 @@ def _write_json(destination: str, payload: dict[str, Any]) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from drake_tt.params import load_params
-    from drake_tt.physics import frame_from_normal
-    from drake_tt.simulator import RacketState, simulate_ball, validate_sampling
+    from drake_tt.core.params import load_params
+    from drake_tt.core.physics import frame_from_normal
+    from drake_tt.sim.simulator import RacketState, simulate_ball, validate_sampling
 
     params = load_params(args.params)
     racket = None
@@ -358,7 +358,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     _check_outputs(args)
     run = simulate_ball(state, params, args.duration, racket=racket, sample_rate=args.sample_rate)
     if args.html or args.meshcat:
-        from drake_tt.visualization import write_ball_replay
+        from drake_tt.output.visualization import write_ball_replay
 
         meshcat = write_ball_replay(args.html, params, run, free_racket=racket)
         if args.html and args.json != "-":
@@ -501,9 +501,9 @@ def _check_target(target: np.ndarray, params) -> None:
 
 
 def _run_plan(args: argparse.Namespace) -> int:
-    from drake_tt.ball_program import BallRequest, PlannerOptions, plan_ball
-    from drake_tt.params import load_params
-    from drake_tt.verification import free_racket, verify_ball_plan
+    from drake_tt.core.params import load_params
+    from drake_tt.planning.ball_program import BallRequest, PlannerOptions, plan_ball
+    from drake_tt.planning.verification import free_racket, verify_ball_plan
 
     params = load_params(args.params)
     state = _checked_ball_state(args, params)
@@ -518,11 +518,11 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.json:
         _write_json(args.json, _plan_json(plan, verification))
     if args.html or args.meshcat:
-        from drake_tt.visualization import write_ball_replay
+        from drake_tt.output.visualization import write_ball_replay
 
         run = verification.run if verification else None
         if run is None:
-            from drake_tt.simulator import simulate_ball
+            from drake_tt.sim.simulator import simulate_ball
 
             run = simulate_ball(state, params, 2.0)
         racket = free_racket(plan.hit) if plan.hit is not None else None
@@ -579,7 +579,7 @@ def _print_plan(plan) -> None:
 
 
 def _run_plan_with_arm(args, request, params, options) -> int:
-    from drake_tt.rally import plan_rally
+    from drake_tt.control.rally import plan_rally
 
     rally = plan_rally(request, params, options)
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
@@ -601,7 +601,7 @@ def _run_plan_with_arm(args, request, params, options) -> int:
         _write_json(args.json, payload)
     meshcat = None
     if (args.html or args.meshcat) and loop is not None:
-        from drake_tt.visualization import SceneReplay, start_meshcat
+        from drake_tt.output.visualization import SceneReplay, start_meshcat
 
         meshcat = start_meshcat()
         replay = SceneReplay(meshcat, params)
@@ -643,8 +643,8 @@ def _run_plan_with_arm(args, request, params, options) -> int:
 def _run_demo(args: argparse.Namespace) -> int:
     import os
 
-    from drake_tt.experiments import print_spin_table, run_spin_experiment
-    from drake_tt.params import load_params
+    from drake_tt.core.params import load_params
+    from drake_tt.evaluation.experiments import print_spin_table, run_spin_experiment
 
     params = load_params(args.params)
     try:
@@ -675,7 +675,7 @@ def _native_stdout_to_stderr() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from drake_tt.params import ParameterError
+    from drake_tt.core.params import ParameterError
 
     argv = _glue_negative_values(sys.argv[1:] if argv is None else argv)
     parser = build_parser()

@@ -11,13 +11,13 @@ import time
 
 import numpy as np
 
-from drake_tt.ball_program import PlannerOptions
-from drake_tt.params import Params
-from drake_tt.plots import Trace, plot_traces
-from drake_tt.rally import plan_rally
-from drake_tt.scenarios import BACKSPIN, TOPSPIN
-from drake_tt.scene import ArmKinematics
-from drake_tt.visualization import SceneReplay, start_meshcat
+from drake_tt.control.rally import plan_rally
+from drake_tt.core.params import Params
+from drake_tt.evaluation.scenarios import BACKSPIN, TOPSPIN
+from drake_tt.output.plots import Trace, plot_traces
+from drake_tt.output.visualization import SceneReplay, start_meshcat
+from drake_tt.planning.ball_program import PlannerOptions
+from drake_tt.robot.scene import ArmKinematics
 
 
 def _elevation_deg(normal: np.ndarray) -> float:

@@ -18,7 +18,7 @@ from pydrake.math import abs as _abs
 from pydrake.math import min as _min
 from pydrake.math import sqrt as _sqrt
 
-from drake_tt.params import BallParams, Params
+from drake_tt.core.params import BallParams, Params
 
 # The contact point stops slipping at alpha = 2/5 for a thin shell (I = 2/3 m r^2); the
 # table model caps alpha there (docs/design.md §2). Larger alpha would reverse the slip.

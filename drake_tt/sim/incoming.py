@@ -1,8 +1,8 @@
 """Prediction of the incoming ball up to and after its bounce on the robot's half.
 
 The incoming flight is uncontrolled: the planners take it from here rather than
-optimising over it. Float-only RK4 (:mod:`drake_tt.flight`) with the table bounce of
-:func:`drake_tt.physics.table_bounce`; the bounce time is found to ~1e-12 s by Newton's
+optimising over it. Float-only RK4 (:mod:`drake_tt.core.flight`) with the table bounce of
+:func:`drake_tt.core.physics.table_bounce`; the bounce time is found to ~1e-12 s by Newton's
 method on the partial step, so it agrees with the simulator's witness isolation.
 """
 
@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_tt import flight, physics
-from drake_tt.geometry import is_over_table
-from drake_tt.params import Params
+from drake_tt.core import flight, physics
+from drake_tt.core.geometry import is_over_table
+from drake_tt.core.params import Params
 
 
 class InfeasibleRequest(ValueError):

@@ -1,226 +1,39 @@
-"""The free-time hybrid ball trajectory optimisation (report §III-B, docs/design.md §4).
-
-Given the incoming ball's state, a target point on the opponent's half and a flight time
-after the hit, find where, when and how the racket must meet the ball: its face centre,
-face normal and velocity at the impact.
-
-Mode sequence: flight → table (our half) → flight → racket → flight → net plane → flight
-→ table (opponent's half). Two formulations share the physics, constraints and costs:
-
-``shooting`` (default)
-    The incoming flight is uncontrolled, so it is predicted once (:mod:`incoming`) and
-    not optimised over; the program's decision variables are the hit time after the
-    bounce, the racket's face angles and velocity, and the times to the net plane and to
-    the landing. The phases after the bounce are RK4 rollouts with one step length per
-    phase; their derivatives come from analytic sensitivities (:mod:`flight`), the racket
-    map's from AutoDiffXd through :func:`physics.racket_bounce`.
-``report``
-    The report's formulation: every knot of every phase is a decision variable, with
-    RK4 defect constraints (one step length per phase, docs/design.md §4), reset-map and
-    guard constraints at the phase boundaries. See :mod:`drake_tt.report_program`.
-
-Costs (named, weighted in :class:`CostWeights`): 10 ‖p_land,xy − goal‖² and
-10 (t_flight − t_goal)² as in the report; regularisation of the racket *velocity* and of
-the face's deviation from a flat stroke (the report's ‖x_r‖², which also pulls the hit
-towards the world origin, is available as ``cost="report"`` for comparison).
-"""
+"""The shooting formulation of the ball program (see :mod:`drake_tt.planning.ball_program`):
+the phases after the bounce as RK4 rollouts with analytic sensitivities."""
 
 from __future__ import annotations
 
 import math
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.math import RollPitchYaw, RollPitchYaw_, RotationMatrix, RotationMatrix_
-from pydrake.math import cos as _cos
-from pydrake.math import sin as _sin
-from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
-from threadpoolctl import threadpool_limits
+from pydrake.math import RollPitchYaw_, RotationMatrix_
+from pydrake.solvers import MathematicalProgram
 
-from drake_tt import flight, physics
-from drake_tt.incoming import IncomingBall, InfeasibleRequest, predict_incoming
-from drake_tt.params import Params
-from drake_tt.scene import HITTING_VOLUME, HittingVolume
-
-SOLVED, NEAREST_FEASIBLE, FAILED = "solved", "nearest_feasible", "failed"
-
-
-# -- racket face parametrisation ----------------------------------------------------------
-
-
-def face_normal(elevation, azimuth) -> np.ndarray:
-    """Unit face normal from its elevation (up, rad; > 0 = open face) and azimuth (about
-    +z from +x, rad): n = (cos e cos a, cos e sin a, sin e). Scalar-agnostic."""
-    ce = _cos(elevation)
-    return np.array([ce * _cos(azimuth), ce * _sin(azimuth), _sin(elevation)])
-
-
-def racket_rotation(elevation, azimuth) -> np.ndarray:
-    """R_WR with z = :func:`face_normal`, x horizontal; scalar-agnostic, singularity-free.
-
-    The bounce maps ignore the roll about the normal (the blade is round); this roll
-    (x_R horizontal) is the one reported as ``racket_rpy``.
-    """
-    n = face_normal(elevation, azimuth)
-    x = np.array([-_sin(azimuth), _cos(azimuth), 0.0 * azimuth])
-    y = np.array([n[1] * x[2] - n[2] * x[1], n[2] * x[0] - n[0] * x[2], n[0] * x[1] - n[1] * x[0]])
-    return np.column_stack([x, y, n])
-
-
-# -- requests, options, results -----------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class BallRequest:
-    """What to plan: the incoming ball and where/when its return should land."""
-
-    initial_state: np.ndarray  # [p, v, ω] in W (m, m/s, rad/s)
-    target: np.ndarray  # (x, y) on the opponent's half, m
-    flight_time: float  # s from the hit to the landing
-
-    def __post_init__(self) -> None:
-        state = np.asarray(self.initial_state, dtype=float)
-        target = np.asarray(self.target, dtype=float)
-        if state.shape != (9,) or not np.all(np.isfinite(state)):
-            raise ValueError("initial_state must be 9 finite numbers [p, v, w]")
-        if target.shape != (2,) or not np.all(np.isfinite(target)):
-            raise ValueError("target must be 2 finite numbers (x, y)")
-        if not (math.isfinite(self.flight_time) and 0.0 < self.flight_time <= 5.0):
-            raise ValueError(f"flight_time must be in (0, 5] s, got {self.flight_time}")
-        object.__setattr__(self, "initial_state", state)
-        object.__setattr__(self, "target", target)
-
-
-@dataclass(frozen=True)
-class CostWeights:
-    """Every cost term's weight, in one place (units make each term dimensionless).
-
-    The regularisation weights trade a little goal accuracy for conditioning: at 1e-3
-    the optimum sits ~2 ms and ~1 mm off an attainable goal; at 1e-5 it is exact but
-    SNOPT needs ~1.5x and IPOPT ~20x more evaluations (measured on the spin scenarios).
-    """
-
-    landing_position: float = 10.0  # 1/m^2, report
-    flight_time: float = 10.0  # 1/s^2, report
-    racket_velocity: float = 1e-3  # s^2/m^2
-    face_angles: float = 1e-3  # 1/rad^2, deviation from a flat face (normal +x)
-    step_lengths: float = 1e-3  # 1/s^2, the report's ||h||^2 (1.0 in the report)
-    racket_state: float = 1.0  # the report's ||x_r||^2, only with cost="report"
-
-
-@dataclass(frozen=True)
-class PlannerOptions:
-    """Formulation, solver and the bounds a legal, playable return must respect."""
-
-    solver: str = "snopt"  # "snopt" | "ipopt"
-    formulation: str = "shooting"  # "shooting" | "report"
-    cost: str = "velocity"  # "velocity" | "report" (the report's literal ||x_r||^2)
-    weights: CostWeights = field(default_factory=CostWeights)
-    # RK4 steps per phase (shooting): bounce -> hit, hit -> net plane, net -> landing.
-    # 3/4/4 keeps the re-simulated landing within 0.1 mm of the plan (benchmarks/ball.py).
-    hit_steps: int = 3
-    net_steps: int = 4
-    landing_steps: int = 4
-    # Knots per phase (report formulation).
-    report_knots: int = 12
-    workspace: HittingVolume = HITTING_VOLUME
-    max_racket_speed: float = 6.0  # m/s, the arm's reach (peak joint speeds x lever arms)
-    max_face_angle: float = math.radians(70.0)  # |elevation|, |azimuth| bounds, rad
-    min_approach_speed: float = 0.5  # m/s the ball must close on the face at the hit
-    net_clearance: float = 0.005  # m above net height + ball radius
-    line_margin: float = 0.02  # m inside the opponent's lines
-    goal_tolerance: float = 0.02  # m: within this the plan counts as "solved"
-    time_tolerance: float = 0.01  # s
-    constraint_tolerance: float = 1e-6
-    max_iterations: int = 500
-
-    def __post_init__(self) -> None:
-        if self.solver not in ("snopt", "ipopt"):
-            raise ValueError(f"solver must be 'snopt' or 'ipopt', got {self.solver!r}")
-        if self.formulation not in ("shooting", "report"):
-            raise ValueError(
-                f"formulation must be 'shooting' or 'report', got {self.formulation!r}"
-            )
-        if self.cost not in ("velocity", "report"):
-            raise ValueError(f"cost must be 'velocity' or 'report', got {self.cost!r}")
-
-
-@dataclass(frozen=True)
-class RacketHit:
-    """The racket and ball at the impact, in W."""
-
-    time: float  # s from the request's start
-    ball_position: np.ndarray
-    ball_velocity_before: np.ndarray
-    ball_spin_before: np.ndarray
-    ball_velocity_after: np.ndarray
-    ball_spin_after: np.ndarray
-    racket_position: np.ndarray  # centre of the face, where the ball touches it
-    racket_normal: np.ndarray
-    racket_velocity: np.ndarray
-    elevation: float  # rad, > 0 open face
-    azimuth: float  # rad
-
-    @property
-    def rotation(self) -> np.ndarray:
-        return racket_rotation(self.elevation, self.azimuth)
-
-    @property
-    def racket_rpy(self) -> np.ndarray:
-        return RollPitchYaw(RotationMatrix(self.rotation)).vector()
-
-
-@dataclass(frozen=True)
-class KnotTrajectory:
-    """The planned hybrid trajectory: knots with times and the phase each belongs to.
-
-    Phases: "incoming" (start → table bounce), "approach" (bounce → hit), "return"
-    (hit → net plane), "descent" (net plane → landing). Consecutive knots of a phase are
-    one RK4 step apart; the first knot of "approach" / "return" is the reset of the last
-    knot before it.
-    """
-
-    time: np.ndarray  # (K,)
-    state: np.ndarray  # (K, 9)
-    phase: list[str]
-
-    def of(self, phase: str) -> tuple[np.ndarray, np.ndarray]:
-        index = [i for i, p in enumerate(self.phase) if p == phase]
-        return self.time[index], self.state[index]
-
-
-@dataclass
-class BallPlan:
-    """The result of :func:`plan_ball`. ``status``: "solved" (goal met within the
-    tolerances), "nearest_feasible" (a legal return, but off the goal by
-    ``landing_error_m`` / ``time_error_s``) or "failed" (``message`` says why and
-    ``violated_constraints`` names what the solver could not satisfy)."""
-
-    status: str
-    message: str
-    request: BallRequest
-    options: PlannerOptions
-    hit: RacketHit | None = None
-    knots: KnotTrajectory | None = None
-    landing_position: np.ndarray | None = None
-    landing_time_after_hit: float | None = None
-    landing_error_m: float | None = None
-    time_error_s: float | None = None
-    violated_constraints: list[str] = field(default_factory=list)
-    solve_time_s: float = 0.0
-    evaluations: int = 0
-    solver_status: str = ""
-    decision: np.ndarray | None = None  # the solution, for warm starts
-    out_of_reach: bool = False  # the ball never comes within the arm's hitting volume
-
+from drake_tt.core import flight, physics
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_types import (
+    AZIMUTH,
+    DECISION_SIZE,
+    ELEVATION,
+    T_FLIGHT,
+    T_NET,
+    TAU,
+    VR0,
+    BallPlan,
+    BallRequest,
+    KnotTrajectory,
+    PlannerOptions,
+    RacketHit,
+    assemble_plan,
+    face_normal,
+    net_side_heights,
+    racket_rotation,
+)
+from drake_tt.sim.incoming import IncomingBall
 
 # -- the shooting formulation -------------------------------------------------------------
-
-# Decision vector layout (shooting).
-TAU, ELEVATION, AZIMUTH, VR0, T_NET, T_FLIGHT = 0, 1, 2, 3, 6, 7
-DECISION_SIZE = 8
 
 
 @dataclass
@@ -590,27 +403,6 @@ class ShootingProgram:
         return np.clip(z, self.lower, self.upper)
 
 
-def net_side_heights_of(state, reach: float, params: Params) -> np.ndarray:
-    """Heights of the ball centre at x = -reach and x = +reach, extrapolated from its
-    state at the net plane (x = 0) along its path: z(x) = z0 + z' x + z'' x^2 / 2 with
-    z' = v_z/v_x and z'' = (a_z v_x − v_z a_x)/v_x^3 (a near-parabola over 2 cm).
-    Scalar-agnostic."""
-    a = physics.flight_acceleration(state[3:6], state[6:9], params)
-    vx, vz = state[3], state[5]
-    slope = vz / vx
-    curvature = (a[2] * vx - vz * a[0]) / (vx * vx * vx)
-    return np.array(
-        [state[2] + sign * reach * slope + 0.5 * reach**2 * curvature for sign in (-1.0, 1.0)]
-    )
-
-
-def net_side_heights(state: np.ndarray, reach: float, params: Params):
-    """:func:`net_side_heights_of` for a float state, with d/dstate (2, 9)."""
-    ad = InitializeAutoDiff(np.asarray(state, dtype=float))[:, 0]
-    heights = net_side_heights_of(ad, reach, params)
-    return ExtractValue(heights)[:, 0], ExtractGradient(heights)
-
-
 def _normal_and_jacobian(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e, a = z[ELEVATION], z[AZIMUTH]
     n = face_normal(e, a)
@@ -629,172 +421,7 @@ def _rpy_and_jacobian(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ExtractValue(rpy)[:, 0], J
 
 
-# -- solving -------------------------------------------------------------------------------
-
-
-def _solver(options: PlannerOptions):
-    solver = SnoptSolver() if options.solver == "snopt" else IpoptSolver()
-    settings = SolverOptions()
-    if options.solver == "snopt":
-        settings.SetOption(solver.id(), "Major iterations limit", options.max_iterations)
-        settings.SetOption(solver.id(), "Major optimality tolerance", 1e-5)
-        settings.SetOption(solver.id(), "Major feasibility tolerance", 1e-8)
-    else:
-        settings.SetOption(solver.id(), "max_iter", options.max_iterations)
-        settings.SetOption(solver.id(), "tol", 1e-6)
-        settings.SetOption(solver.id(), "constr_viol_tol", 1e-8)
-        settings.SetOption(solver.id(), "acceptable_tol", 1e-4)
-        settings.SetOption(solver.id(), "acceptable_constr_viol_tol", 1e-7)
-        settings.SetOption(solver.id(), "acceptable_iter", 5)
-        settings.SetOption(solver.id(), "mu_strategy", "adaptive")
-        # Drake's IPOPT has no exact Hessian; a longer L-BFGS memory converges in ~30
-        # evaluations where the default (6) stalls for thousands (measured).
-        settings.SetOption(solver.id(), "limited_memory_max_history", 20)
-        settings.SetOption(solver.id(), "print_level", 0)
-    return solver, settings
-
-
-def _solver_status(options: PlannerOptions, result) -> str:
-    details = result.get_solver_details()
-    if options.solver == "snopt":
-        return f"SNOPT info {details.info}"
-    return f"IPOPT {details.ConvertStatusToString()}"
-
-
-def out_of_reach(incoming: IncomingBall, params: Params, options: PlannerOptions) -> str:
-    """Why the arm cannot meet this ball at all ("" when it can): the ball's path after
-    the bounce never passes within a ball radius of the hitting volume."""
-    w = options.workspace
-    margin = params.ball.radius
-    if any(w.contains(p, margin=margin) for p in incoming.after_state[:, 0:3]):
-        return ""
-    lowest = incoming.after_state[:, 0:3]
-    closest = lowest[np.argmin([np.linalg.norm(p - w.center) for p in lowest])]
-    return (
-        "out of reach: after its bounce the ball never passes through the hitting volume "
-        f"(x {w.x}, y {w.y}, z {w.z} m); nearest at {closest.round(3).tolist()}"
-    )
-
-
-def plan_ball(
-    request: BallRequest,
-    params: Params,
-    options: PlannerOptions | None = None,
-    warm_start: BallPlan | None = None,
-) -> BallPlan:
-    """Plans the racket's hit for ``request``; never raises for an impossible request —
-    the plan's status and message say what happened.
-
-    The solve runs with numpy's BLAS on one thread: its matrices are small, and on a
-    2-core machine BLAS threads competing with the solver made the report formulation
-    6-8x slower (measured)."""
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _plan_ball(request, params, options, warm_start)
-
-
-def _plan_ball(
-    request: BallRequest,
-    params: Params,
-    options: PlannerOptions | None,
-    warm_start: BallPlan | None,
-) -> BallPlan:
-    options = options or PlannerOptions()
-    started = time.perf_counter()
-    try:
-        incoming = predict_incoming(request.initial_state, params)
-    except InfeasibleRequest as err:
-        return BallPlan(
-            status=FAILED,
-            message=str(err),
-            request=request,
-            options=options,
-            solve_time_s=time.perf_counter() - started,
-        )
-    if options.formulation == "report":
-        from drake_tt.report_program import solve_report_program
-
-        return solve_report_program(request, params, options, incoming, warm_start, started)
-    unreachable = out_of_reach(incoming, params, options)
-    if unreachable:
-        return BallPlan(
-            status=FAILED,
-            message=unreachable,
-            request=request,
-            options=options,
-            out_of_reach=True,
-            solve_time_s=time.perf_counter() - started,
-        )
-    program = ShootingProgram(request, params, options, incoming)
-    solver, settings = _solver(options)
-    guesses = []
-    if (
-        warm_start is not None
-        and warm_start.decision is not None
-        and len(warm_start.decision) == DECISION_SIZE
-    ):
-        guesses.append(np.clip(warm_start.decision, program.lower, program.upper))
-    guesses.append(program.initial_guess())
-    best = None
-    for guess in guesses:
-        result = solver.Solve(program.prog, guess, settings)
-        z = result.GetSolution(program.z)
-        violated = program.violations(z)
-        candidate = (len(violated), program.cost_and_gradient(z)[0], z, violated, result)
-        if best is None or candidate[:2] < best[:2]:
-            best = candidate
-        if not violated:
-            break
-    _, _, z, violated, result = best
-    plan = _shooting_plan(program, z, violated, _solver_status(options, result))
-    plan.solve_time_s = time.perf_counter() - started
-    return plan
-
-
-def assemble_plan(
-    request: BallRequest,
-    options: PlannerOptions,
-    hit: RacketHit,
-    knots: KnotTrajectory,
-    landing: np.ndarray,
-    flight_time: float,
-    violated: list[str],
-    evaluations: int,
-    solver_status: str,
-    decision: np.ndarray,
-) -> BallPlan:
-    """The :class:`BallPlan` of a solution, with its honest status; both formulations."""
-    landing_error = float(np.linalg.norm(landing[0:2] - request.target))
-    time_error = flight_time - request.flight_time
-    if violated:
-        status = FAILED
-        message = "the solver found no legal return; violated: " + ", ".join(violated)
-    elif landing_error <= options.goal_tolerance and abs(time_error) <= options.time_tolerance:
-        status, message = SOLVED, "the return meets the target"
-    else:
-        status = NEAREST_FEASIBLE
-        message = (
-            f"the target cannot be met; the nearest legal return lands {landing_error:.3f} m "
-            f"from it, {time_error:+.3f} s from the requested flight time"
-        )
-    return BallPlan(
-        status=status,
-        message=message,
-        request=request,
-        options=options,
-        hit=hit,
-        knots=knots,
-        landing_position=np.asarray(landing[0:3]).copy(),
-        landing_time_after_hit=flight_time,
-        landing_error_m=landing_error,
-        time_error_s=time_error,
-        violated_constraints=violated,
-        evaluations=evaluations,
-        solver_status=solver_status,
-        decision=decision,
-    )
-
-
-def _shooting_plan(
+def shooting_plan(
     program: ShootingProgram, z: np.ndarray, violated: list[str], solver_status: str
 ) -> BallPlan:
     request, options, params = program.request, program.options, program.params

@@ -1,9 +1,9 @@
 """Fast float-only flight integration with analytic sensitivities, for the optimisers.
 
-The same flight model as :func:`drake_tt.physics.ball_state_derivative` (eq. 1), written
+The same flight model as :func:`drake_tt.core.physics.ball_state_derivative` (eq. 1), written
 in vectorised numpy together with its Jacobian, so that the planners get RK4 steps *and*
 their derivatives without per-scalar AutoDiff. tests/test_flight.py checks every function
-here against the scalar-agnostic reference in :mod:`drake_tt.physics` (values, and
+here against the scalar-agnostic reference in :mod:`drake_tt.core.physics` (values, and
 derivatives by AutoDiffXd).
 """
 
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from drake_tt.params import Params
+from drake_tt.core.params import Params
 
 
 def _skew(a: np.ndarray) -> np.ndarray:

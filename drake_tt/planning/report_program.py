@@ -7,11 +7,11 @@ face angles and velocity at the hit. Constraints, all named:
 
 - ``initial_state``: the first knot is the measured ball;
 - ``<phase>_dynamics``: RK4 defects, values and sparse Jacobians vectorised in numpy
-  (:func:`drake_tt.flight.rk4_step`);
+  (:func:`drake_tt.core.flight.rk4_step`);
 - ``table_guard`` / ``net_plane`` / ``landing_on_table``: the last knot of a phase lies on
   its guard (bounds on the knot);
 - ``table_reset`` / ``racket_reset``: the first knot of the next phase is the reset map of
-  the last one — AutoDiffXd straight through :mod:`drake_tt.physics`;
+  the last one — AutoDiffXd straight through :mod:`drake_tt.core.physics`;
 - the legal-return and playability constraints of :class:`ShootingProgram` (net clearance,
   opponent's half, face approach, workspace, racket speed, return above the table).
 
@@ -26,23 +26,28 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import MathematicalProgram
 
-from drake_tt import flight, physics
-from drake_tt.ball_program import (
+from drake_tt.core import flight, physics
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_types import (
+    AZIMUTH,
+    ELEVATION,
+    T_FLIGHT,
+    T_NET,
+    TAU,
+    VR0,
     BallPlan,
     BallRequest,
     KnotTrajectory,
     PlannerOptions,
     RacketHit,
-    ShootingProgram,
-    _solver,
-    _solver_status,
     assemble_plan,
     face_normal,
     net_side_heights_of,
     racket_rotation,
 )
-from drake_tt.incoming import IncomingBall
-from drake_tt.params import Params
+from drake_tt.planning.shooting import ShootingProgram
+from drake_tt.planning.solvers import make_solver, solver_status
+from drake_tt.sim.incoming import IncomingBall
 
 PHASES = ("incoming", "approach", "return", "descent")
 
@@ -260,8 +265,6 @@ class ReportProgram:
             for var, value in zip(np.ravel(variables), np.ravel(values), strict=True):
                 guess[self.prog.FindDecisionVariableIndex(var)] = value
 
-        from drake_tt.ball_program import AZIMUTH, ELEVATION, T_FLIGHT, T_NET, TAU, VR0
-
         z = shooting_guess
         h1 = inc.bounce_time / N
         incoming = flight.rollout(inc.initial_state, h1, N, params)[0]
@@ -300,7 +303,7 @@ def solve_report_program(
     else:
         shooting = ShootingProgram(request, params, options, incoming)
         guess = program.initial_guess(shooting.initial_guess())
-    solver, settings = _solver(options)
+    solver, settings = make_solver(options)
     result = solver.Solve(program.prog, guess, settings)
     prog, N = program.prog, program.N
     solution = result.GetSolution()
@@ -341,7 +344,7 @@ def solve_report_program(
         float(N * (steps[2] + steps[3])),
         violated,
         0,
-        _solver_status(options, result),
+        solver_status(options, result),
         solution,
     )
     plan.solve_time_s = time.perf_counter() - started

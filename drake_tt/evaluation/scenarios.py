@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_tt.ball_program import BallRequest
+from drake_tt.planning.ball_program import BallRequest
 
 
 @dataclass(frozen=True)

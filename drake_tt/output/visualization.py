@@ -1,7 +1,7 @@
 """Meshcat: the scene, the spinning ball and its trace, recorded as a slow-motion replay.
 
 A replay is recorded from logged trajectories, not while simulating: every frame sets the
-arm's joint angles in a visual copy of the scene (:func:`drake_tt.scene.add_scene`) and
+arm's joint angles in a visual copy of the scene (:func:`drake_tt.robot.scene.add_scene`) and
 the ball's pose, at ``fps`` frames per *simulated* second (≥ 500 by default, far above the
 ball's spin frequency so that the spin does not alias, report §IV-D), and it plays back
 ``slowdown`` times slower than real time. :meth:`SceneReplay.html` returns Meshcat's
@@ -27,9 +27,9 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tt.params import Params
-from drake_tt.scene import HOME_Q, add_scene
-from drake_tt.simulator import BallRun, RacketState
+from drake_tt.core.params import Params
+from drake_tt.robot.scene import HOME_Q, add_scene
+from drake_tt.sim.simulator import BallRun, RacketState
 
 BALL_ORANGE = Rgba(1.0, 0.45, 0.0, 1.0)
 STRIPE = Rgba(0.1, 0.1, 0.1, 1.0)

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_tt import physics
-from drake_tt.ball_program import BallPlan, RacketHit, face_normal, net_side_heights
-from drake_tt.geometry import is_over_table
-from drake_tt.params import Params
-from drake_tt.simulator import BallRun, ContactEvent, RacketState, simulate_ball
+from drake_tt.core import physics
+from drake_tt.core.geometry import is_over_table
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_program import BallPlan, RacketHit, face_normal, net_side_heights
+from drake_tt.sim.simulator import BallRun, ContactEvent, RacketState, simulate_ball
 
 
 def check_plan(plan: BallPlan, params: Params, tolerance: float = 1e-6) -> list[str]:

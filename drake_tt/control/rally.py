@@ -8,10 +8,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from drake_tt.arm_program import SOLVED as ARM_SOLVED
-from drake_tt.arm_program import UNREACHABLE as ARM_UNREACHABLE
-from drake_tt.arm_program import ArmOptions, ArmPlan, plan_arm
-from drake_tt.ball_program import (
+from drake_tt.control.closed_loop import ClosedLoopResult, run_closed_loop
+from drake_tt.core.params import Params
+from drake_tt.planning.arm_program import SOLVED as ARM_SOLVED
+from drake_tt.planning.arm_program import UNREACHABLE as ARM_UNREACHABLE
+from drake_tt.planning.arm_program import ArmOptions, ArmPlan, plan_arm
+from drake_tt.planning.ball_program import (
     NEAREST_FEASIBLE,
     SOLVED,
     BallPlan,
@@ -19,9 +21,7 @@ from drake_tt.ball_program import (
     PlannerOptions,
     plan_ball,
 )
-from drake_tt.closed_loop import ClosedLoopResult, run_closed_loop
-from drake_tt.params import Params
-from drake_tt.scene import HOME_Q, ArmKinematics, HittingVolume
+from drake_tt.robot.scene import HOME_Q, ArmKinematics, HittingVolume
 
 # When the arm cannot play a hit, the ball is re-planned with the hit kept further from
 # the edges of the arm's reach (the ball program's optimum tends to lie on the hitting

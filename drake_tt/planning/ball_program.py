@@ -1,0 +1,150 @@
+"""The free-time hybrid ball trajectory optimisation (report §III-B, docs/design.md §4).
+
+Given the incoming ball's state, a target point on the opponent's half and a flight time
+after the hit, find where, when and how the racket must meet the ball: its face centre,
+face normal and velocity at the impact.
+
+Mode sequence: flight → table (our half) → flight → racket → flight → net plane → flight
+→ table (opponent's half). Two formulations share the physics, constraints and costs:
+
+``shooting`` (default)
+    The incoming flight is uncontrolled, so it is predicted once (:mod:`incoming`) and
+    not optimised over; the program's decision variables are the hit time after the
+    bounce, the racket's face angles and velocity, and the times to the net plane and to
+    the landing. The phases after the bounce are RK4 rollouts with one step length per
+    phase; their derivatives come from analytic sensitivities (:mod:`flight`), the racket
+    map's from AutoDiffXd through :func:`physics.racket_bounce`.
+``report``
+    The report's formulation: every knot of every phase is a decision variable, with
+    RK4 defect constraints (one step length per phase, docs/design.md §4), reset-map and
+    guard constraints at the phase boundaries. See :mod:`drake_tt.planning.report_program`.
+
+Costs (named, weighted in :class:`CostWeights`): 10 ‖p_land,xy − goal‖² and
+10 (t_flight − t_goal)² as in the report; regularisation of the racket *velocity* and of
+the face's deviation from a flat stroke (the report's ‖x_r‖², which also pulls the hit
+towards the world origin, is available as ``cost="report"`` for comparison).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_types import (  # noqa: F401 (re-exported: the public API)
+    AZIMUTH,
+    DECISION_SIZE,
+    ELEVATION,
+    FAILED,
+    NEAREST_FEASIBLE,
+    SOLVED,
+    T_FLIGHT,
+    T_NET,
+    TAU,
+    VR0,
+    BallPlan,
+    BallRequest,
+    CostWeights,
+    KnotTrajectory,
+    PlannerOptions,
+    RacketHit,
+    assemble_plan,
+    face_normal,
+    net_side_heights,
+    net_side_heights_of,
+    racket_rotation,
+)
+from drake_tt.planning.shooting import ShootingProgram, shooting_plan
+from drake_tt.planning.solvers import make_solver, solver_status
+from drake_tt.sim.incoming import IncomingBall, InfeasibleRequest, predict_incoming
+
+
+def out_of_reach(incoming: IncomingBall, params: Params, options: PlannerOptions) -> str:
+    """Why the arm cannot meet this ball at all ("" when it can): the ball's path after
+    the bounce never passes within a ball radius of the hitting volume."""
+    w = options.workspace
+    margin = params.ball.radius
+    if any(w.contains(p, margin=margin) for p in incoming.after_state[:, 0:3]):
+        return ""
+    lowest = incoming.after_state[:, 0:3]
+    closest = lowest[np.argmin([np.linalg.norm(p - w.center) for p in lowest])]
+    return (
+        "out of reach: after its bounce the ball never passes through the hitting volume "
+        f"(x {w.x}, y {w.y}, z {w.z} m); nearest at {closest.round(3).tolist()}"
+    )
+
+
+def plan_ball(
+    request: BallRequest,
+    params: Params,
+    options: PlannerOptions | None = None,
+    warm_start: BallPlan | None = None,
+) -> BallPlan:
+    """Plans the racket's hit for ``request``; never raises for an impossible request —
+    the plan's status and message say what happened.
+
+    The solve runs with numpy's BLAS on one thread: its matrices are small, and on a
+    2-core machine BLAS threads competing with the solver made the report formulation
+    6-8x slower (measured)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _plan_ball(request, params, options, warm_start)
+
+
+def _plan_ball(
+    request: BallRequest,
+    params: Params,
+    options: PlannerOptions | None,
+    warm_start: BallPlan | None,
+) -> BallPlan:
+    options = options or PlannerOptions()
+    started = time.perf_counter()
+    try:
+        incoming = predict_incoming(request.initial_state, params)
+    except InfeasibleRequest as err:
+        return BallPlan(
+            status=FAILED,
+            message=str(err),
+            request=request,
+            options=options,
+            solve_time_s=time.perf_counter() - started,
+        )
+    if options.formulation == "report":
+        from drake_tt.planning.report_program import solve_report_program
+
+        return solve_report_program(request, params, options, incoming, warm_start, started)
+    unreachable = out_of_reach(incoming, params, options)
+    if unreachable:
+        return BallPlan(
+            status=FAILED,
+            message=unreachable,
+            request=request,
+            options=options,
+            out_of_reach=True,
+            solve_time_s=time.perf_counter() - started,
+        )
+    program = ShootingProgram(request, params, options, incoming)
+    solver, settings = make_solver(options)
+    guesses = []
+    if (
+        warm_start is not None
+        and warm_start.decision is not None
+        and len(warm_start.decision) == DECISION_SIZE
+    ):
+        guesses.append(np.clip(warm_start.decision, program.lower, program.upper))
+    guesses.append(program.initial_guess())
+    best = None
+    for guess in guesses:
+        result = solver.Solve(program.prog, guess, settings)
+        z = result.GetSolution(program.z)
+        violated = program.violations(z)
+        candidate = (len(violated), program.cost_and_gradient(z)[0], z, violated, result)
+        if best is None or candidate[:2] < best[:2]:
+            best = candidate
+        if not violated:
+            break
+    _, _, z, violated, result = best
+    plan = shooting_plan(program, z, violated, solver_status(options, result))
+    plan.solve_time_s = time.perf_counter() - started
+    return plan

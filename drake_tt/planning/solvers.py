@@ -1,0 +1,38 @@
+"""Solver choice and settings for the ball program, and its status in words."""
+
+from __future__ import annotations
+
+from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
+
+from drake_tt.planning.ball_types import PlannerOptions
+
+# -- solving -------------------------------------------------------------------------------
+
+
+def make_solver(options: PlannerOptions):
+    solver = SnoptSolver() if options.solver == "snopt" else IpoptSolver()
+    settings = SolverOptions()
+    if options.solver == "snopt":
+        settings.SetOption(solver.id(), "Major iterations limit", options.max_iterations)
+        settings.SetOption(solver.id(), "Major optimality tolerance", 1e-5)
+        settings.SetOption(solver.id(), "Major feasibility tolerance", 1e-8)
+    else:
+        settings.SetOption(solver.id(), "max_iter", options.max_iterations)
+        settings.SetOption(solver.id(), "tol", 1e-6)
+        settings.SetOption(solver.id(), "constr_viol_tol", 1e-8)
+        settings.SetOption(solver.id(), "acceptable_tol", 1e-4)
+        settings.SetOption(solver.id(), "acceptable_constr_viol_tol", 1e-7)
+        settings.SetOption(solver.id(), "acceptable_iter", 5)
+        settings.SetOption(solver.id(), "mu_strategy", "adaptive")
+        # Drake's IPOPT has no exact Hessian; a longer L-BFGS memory converges in ~30
+        # evaluations where the default (6) stalls for thousands (measured).
+        settings.SetOption(solver.id(), "limited_memory_max_history", 20)
+        settings.SetOption(solver.id(), "print_level", 0)
+    return solver, settings
+
+
+def solver_status(options: PlannerOptions, result) -> str:
+    details = result.get_solver_details()
+    if options.solver == "snopt":
+        return f"SNOPT info {details.info}"
+    return f"IPOPT {details.ConvertStatusToString()}"

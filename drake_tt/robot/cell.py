@@ -1,0 +1,148 @@
+"""The robot cell: which arm, racket and table, where the arm stands, its ready pose, where
+it can hit, and how it is controlled — one dataclass, loaded from YAML with Drake's typed
+YAML loading (:func:`pydrake.common.yaml.yaml_load_typed`).
+
+Joint names, counts and limits are not part of the cell: they come from the models (the
+plant parsed from the URDF). The shipped cells live in ``drake_tt/robot/cells/`` (``kr6``, the
+default); any YAML file of the same schema is a cell too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+DEFAULT_CELL = "kr6"
+
+
+class CellError(ValueError):
+    """A cell that cannot be loaded; the message is one line naming the problem."""
+
+
+@dataclass
+class Volume:
+    """An axis-aligned box in W (m)."""
+
+    x: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    y: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    z: list[float] = field(default_factory=lambda: [0.0, 0.0])
+
+
+@dataclass
+class TrackingGains:
+    """Joint-space PID gains of the closed loop's inverse-dynamics controller."""
+
+    kp: float = 900.0
+    kd: float = 60.0
+    ki: float = 0.0
+
+
+@dataclass
+class RobotCell:
+    name: str = ""
+    arm_model: str = ""  # URDF file: next to the cell's YAML, else in drake_tt's models
+    racket_model: str = ""
+    table_model: str = ""
+    base_frame: str = "base_link"
+    flange_frame: str = "tool0"
+    racket_handle_frame: str = "racket_handle"
+    racket_frame: str = "racket"
+    base_position: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m, in W
+    base_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    pedestal_width: float = 0.0  # m; 0 for no pedestal drawn under the base
+    home_q: list[float] = field(default_factory=list)  # the ready pose, the plant's order
+    hitting_volume: Volume = field(default_factory=Volume)
+    retry_volumes: list[Volume] = field(default_factory=list)
+    max_racket_speed: float = 6.0  # m/s
+    gains: TrackingGains = field(default_factory=TrackingGains)
+    source: str = ""  # where it was loaded from (set by load_cell)
+
+    def model_path(self, file_name: str) -> Path:
+        """A model file of the cell: next to its YAML file first, then drake_tt's."""
+        if self.source:
+            local = Path(self.source).parent / file_name
+            if local.is_file():
+                return local
+        from drake_tt.robot.scene import models_dir
+
+        return models_dir() / file_name
+
+    @property
+    def home(self) -> np.ndarray:
+        return np.array(self.home_q, dtype=float)
+
+
+def shipped_cells() -> list[str]:
+    folder = Path(str(resources.files("drake_tt.robot.cells")))
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def cell_path(name_or_file: str) -> Path:
+    """The YAML file of a shipped cell's name, or the given file."""
+    if name_or_file.endswith((".yaml", ".yml")) or "/" in name_or_file:
+        return Path(name_or_file)
+    folder = Path(str(resources.files("drake_tt.robot.cells")))
+    path = folder / f"{name_or_file}.yaml"
+    if not path.is_file():
+        raise CellError(
+            f"--cell: no cell named {name_or_file!r} (shipped: {', '.join(shipped_cells())}; "
+            "or give a .yaml file)"
+        )
+    return path
+
+
+def load_cell(name_or_file: str | None = None) -> RobotCell:
+    """Loads a cell by its shipped name (default ``kr6``) or from a YAML file."""
+    path = cell_path(name_or_file or DEFAULT_CELL)
+    return _load(str(path.resolve()) if path.exists() else str(path))
+
+
+@lru_cache(maxsize=16)
+def _load_cached(path: str) -> RobotCell:
+    try:
+        cell = yaml_load_typed(schema=RobotCell, filename=path)
+    except FileNotFoundError:
+        raise CellError(f"--cell: no such file {path!r}") from None
+    except (RuntimeError, UnicodeDecodeError, OSError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CellError(f"--cell: {path} is not a valid cell: {first}") from None
+    cell.source = path
+    validate_cell(cell)
+    return cell
+
+
+def _load(path: str) -> RobotCell:
+    import copy
+
+    if not Path(path).is_file():
+        raise CellError(f"--cell: no such file {path!r}")
+    return copy.deepcopy(_load_cached(path))
+
+
+def validate_cell(cell: RobotCell) -> None:
+    """Raises :class:`CellError` for a cell whose fields cannot describe a robot."""
+    where = f"--cell {cell.source or cell.name}"
+    for key in ("arm_model", "racket_model", "table_model"):
+        name = getattr(cell, key)
+        if not name or not cell.model_path(name).is_file():
+            raise CellError(f"{where}: {key} {name!r} is not a file next to it or in the models")
+    for key, size in (("base_position", 3), ("base_rpy_deg", 3)):
+        values = getattr(cell, key)
+        if len(values) != size or not all(math.isfinite(v) for v in values):
+            raise CellError(f"{where}: {key} must be {size} finite numbers, got {values}")
+    for i, volume in enumerate([cell.hitting_volume, *cell.retry_volumes]):
+        for axis in "xyz":
+            lo_hi = getattr(volume, axis)
+            if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
+                what = "hitting_volume" if i == 0 else f"retry_volumes[{i - 1}]"
+                raise CellError(f"{where}: {what}.{axis} must be [low, high], got {lo_hi}")
+    if not (0.0 < cell.max_racket_speed <= 15.0):
+        raise CellError(f"{where}: max_racket_speed {cell.max_racket_speed} is outside (0, 15] m/s")
+    if min(cell.gains.kp, cell.gains.kd) <= 0.0 or cell.gains.ki < 0.0:
+        raise CellError(f"{where}: gains must be kp > 0, kd > 0, ki >= 0, got {cell.gains}")

@@ -1,0 +1,33 @@
+# The KUKA KR 6 R900 sixx behind our end of the table, facing +x (see models/kr6_arm.urdf
+# for its sources). Loaded by drake_tt.cell.load_cell with Drake's typed YAML loading;
+# model files are looked up next to this file first, then in drake_tt's models.
+name: kr6
+arm_model: kr6_arm.urdf
+racket_model: racket.urdf
+table_model: table.urdf
+base_frame: base_link
+flange_frame: tool0
+racket_handle_frame: racket_handle
+racket_frame: racket
+# The base frame in W (m): 0.83 m behind the end line (x = -1.37), on a pedestal whose
+# top is 0.25 m below the playing surface, so the shoulder (A2) is 0.15 m above the table.
+base_position: [-2.2, 0.0, -0.25]
+base_rpy_deg: [0.0, 0.0, 0.0]
+pedestal_width: 0.35
+# The ready pose (rad): the face centre at (-1.65, 0, 0.25) m, its normal along +x, the
+# handle sideways. Found by inverse kinematics, rounded to 1e-4 rad.
+home_q: [-0.3532, -1.179, 1.6667, -2.2986, -1.5295, -0.5923]
+# Where the arm meets the ball with the face towards +x (m, in W); tests sample it and
+# check every point by inverse kinematics.
+hitting_volume:
+  x: [-1.85, -1.45]
+  y: [-0.55, 0.55]
+  z: [0.05, 0.45]
+# Smaller volumes the ball is re-planned in when the arm cannot play a hit at the edge.
+retry_volumes:
+  - {x: [-1.85, -1.55], y: [-0.45, 0.45], z: [0.05, 0.40]}
+  - {x: [-1.80, -1.60], y: [-0.35, 0.35], z: [0.10, 0.35]}
+# The fastest racket the ball program may ask for (m/s).
+max_racket_speed: 6.0
+# Joint-space tracking in the closed loop: 30 rad/s, critically damped.
+gains: {kp: 900.0, kd: 60.0, ki: 0.0}
