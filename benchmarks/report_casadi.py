@@ -43,7 +43,7 @@ from drake_tt.planning.ball_program import (
     ShootingProgram,
     racket_rotation,
 )
-from drake_tt.robot.scene import HITTING_VOLUME
+from drake_tt.robot.cell import default_hitting_volume
 from drake_tt.sim.incoming import predict_incoming
 
 KNOTS_PER_PHASE = 50
@@ -157,7 +157,7 @@ def solve_report_baseline(
     normal = _rotation_rpy(racket[3:6])[:, 2]
     equal(X[0:3, n2] - racket[0:3] - r * normal)
     equal(X[2, N] - r)
-    g.append(ca.sumsqr(X[0:3, n2] - HITTING_VOLUME.center))
+    g.append(ca.sumsqr(X[0:3, n2] - default_hitting_volume().center))
     lbg.append([-np.inf])
     ubg.append([0.6**2])
     goal = X[0:2, N] - request.target

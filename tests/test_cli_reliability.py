@@ -307,6 +307,8 @@ def test_random_input_never_breaks_the_command(folder, capsys):
         code, out, err = run_cli(args)
         elapsed = time.perf_counter() - started
         slowest[0] = max(slowest[0], elapsed)
+        if os.environ.get("DRAKE_TT_SHOW_ERRORS") and elapsed > 2.0:
+            print(f"slow ({elapsed:.1f} s): {args}", file=sys.__stderr__)
         assert code in (0, 1, 2), (args, code)
         assert "Traceback" not in err and "Traceback" not in out, (args, err)
         assert elapsed < 60.0, (args, elapsed)

@@ -11,14 +11,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tt.robot.scene import (
-    ARM_BASE_POSITION,
-    HITTING_VOLUME,
-    HOME_Q,
-    ArmKinematics,
-    add_scene,
-    models_dir,
-)
+from drake_tt.robot.cell import load_cell, models_dir
+from drake_tt.robot.scene import ArmKinematics, add_scene
+
+# The default cell: the KR 6 behind our end line (its YAML is the one source of these).
+CELL = load_cell()
+ARM_BASE_POSITION = tuple(CELL.base_position)
+HITTING_VOLUME = CELL.volume()
+HOME_Q = CELL.home
 
 # KUKA KR 6 R900 sixx (docs/references.md), degrees and degrees per second.
 RANGES_DEG = [(-170, 170), (-190, 45), (-120, 156), (-185, 185), (-120, 120), (-350, 350)]

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from drake_tt.robot.cell import load_cell
+
 
 class UsageError(Exception):
     """Bad command-line input; the message is one line naming the argument."""
@@ -91,7 +93,17 @@ def _glue_negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def _add_cell(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--cell",
+        metavar="NAME|FILE",
+        default=None,
+        help="robot cell: a shipped cell's name (default kr6) or a cell YAML file",
+    )
+
+
 def _add_common(parser: argparse.ArgumentParser) -> None:
+    _add_cell(parser)
     parser.add_argument("--params", metavar="FILE", help="TOML file of physical parameters")
     parser.add_argument(
         "--json", metavar="PATH", help="write results as JSON to PATH ('-' for stdout)"
@@ -307,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", default="out/demo", metavar="DIR", help="output folder")
     demo.add_argument("--params", metavar="FILE", help="TOML file of physical parameters")
+    _add_cell(demo)
     demo.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
     return parser
 
@@ -337,6 +350,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from drake_tt.sim.simulator import RacketState, simulate_ball, validate_sampling
 
     params = load_params(args.params)
+    cell = load_cell(args.cell)
     racket = None
     if args.racket_position is not None or args.racket_normal is not None:
         if args.racket_position is None or args.racket_normal is None:
@@ -360,7 +374,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if args.html or args.meshcat:
         from drake_tt.output.visualization import write_ball_replay
 
-        meshcat = write_ball_replay(args.html, params, run, free_racket=racket)
+        meshcat = write_ball_replay(args.html, params, run, free_racket=racket, cell=cell)
         if args.html and args.json != "-":
             print(f"wrote replay {args.html}")
     if args.json:
@@ -510,7 +524,10 @@ def _run_plan(args: argparse.Namespace) -> int:
     _check_target(args.target, params)
     _check_outputs(args)
     request = BallRequest(state, args.target, args.time)
-    options = PlannerOptions(solver=args.solver, formulation=args.formulation, cost=args.cost)
+    cell = load_cell(args.cell)
+    options = PlannerOptions.for_cell(
+        cell, solver=args.solver, formulation=args.formulation, cost=args.cost
+    )
     if not args.no_arm:
         return _run_plan_with_arm(args, request, params, options)
     plan = plan_ball(request, params, options)
@@ -526,7 +543,7 @@ def _run_plan(args: argparse.Namespace) -> int:
 
             run = simulate_ball(state, params, 2.0)
         racket = free_racket(plan.hit) if plan.hit is not None else None
-        meshcat = write_ball_replay(args.html, params, run, free_racket=racket)
+        meshcat = write_ball_replay(args.html, params, run, free_racket=racket, cell=cell)
     if args.json != "-":
         _print_plan(plan)
         if verification is not None:
@@ -580,8 +597,9 @@ def _print_plan(plan) -> None:
 
 def _run_plan_with_arm(args, request, params, options) -> int:
     from drake_tt.control.rally import plan_rally
+    from drake_tt.robot.scene import ArmKinematics
 
-    rally = plan_rally(request, params, options)
+    rally = plan_rally(request, params, options, kinematics=ArmKinematics(load_cell(args.cell)))
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
     if args.json:
         payload = _plan_json(plan, None)
@@ -604,7 +622,7 @@ def _run_plan_with_arm(args, request, params, options) -> int:
         from drake_tt.output.visualization import SceneReplay, start_meshcat
 
         meshcat = start_meshcat()
-        replay = SceneReplay(meshcat, params)
+        replay = SceneReplay(meshcat, params, cell=load_cell(args.cell))
         replay.record(loop.ball, arm_positions=loop.arm_positions)
         if args.html:
             with open(args.html, "w") as f:
@@ -651,7 +669,7 @@ def _run_demo(args: argparse.Namespace) -> int:
         os.makedirs(args.out, exist_ok=True)
     except OSError as err:
         raise UsageError(f"--out: cannot create {args.out!r}: {err.strerror}") from None
-    result = run_spin_experiment(args.out, params, solver=args.solver)
+    result = run_spin_experiment(args.out, params, solver=args.solver, cell=load_cell(args.cell))
     print_spin_table(result)
     return 0 if result["holds"] and all(r["ok"] for r in result["rows"]) else 1
 
@@ -676,6 +694,7 @@ def _native_stdout_to_stderr() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from drake_tt.core.params import ParameterError
+    from drake_tt.robot.cell import CellError
 
     argv = _glue_negative_values(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -689,7 +708,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = handlers[args.command](args)
         sys.stdout.flush()
         return code
-    except (UsageError, ParameterError) as err:
+    except (UsageError, ParameterError, CellError) as err:
         print(f"drake-tt: error: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -16,13 +16,14 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, Saturation, TrajectorySource
 
 from drake_tt.core.params import Params
 from drake_tt.planning.arm_program import ArmPlan
 from drake_tt.planning.ball_program import BallPlan
-from drake_tt.planning.verification import landing_after_hit
+from drake_tt.planning.verification import LEGAL_RETURN, landing_after_hit
+from drake_tt.robot.cell import RobotCell
 from drake_tt.robot.scene import ArmKinematics, Scene, add_scene, make_arm_plant
 from drake_tt.sim.simulator import (
     DEFAULT_ACCURACY,
@@ -36,14 +37,9 @@ from drake_tt.sim.simulator import (
     resolving_max_step,
 )
 
-# Tracking gains (per joint): natural frequency 30 rad/s, critically damped. With the
-# exact model's inverse dynamics and the planned acceleration fed forward, the gains only
-# correct integration error.
-KP, KD, KI = 900.0, 60.0, 0.0
-
 
 class RacketStateFromPlant(LeafSystem):
-    """Input ``plant_state`` [q, v] (12); output ``racket_state`` (13, as
+    """Input ``plant_state`` [q, v] of the whole plant; output ``racket_state`` (13, as
     :class:`drake_tt.sim.simulator.RacketState`): the racket frame's actual pose and velocity."""
 
     def __init__(self, scene: Scene):
@@ -83,48 +79,74 @@ class ClosedLoopResult:
     racket_velocity_error_m_s: float | None
     ball: BallRun
     arm_time: np.ndarray  # (N,)
-    arm_q: np.ndarray  # (N, 6) actual joint angles
+    arm_q: np.ndarray  # (N, joints) actual joint angles
     arm_torque_peak_fraction: float
     wall_time_s: float
 
     def arm_positions(self, t: float) -> np.ndarray:
-        return np.array([np.interp(t, self.arm_time, self.arm_q[:, j]) for j in range(6)])
+        return np.array(
+            [np.interp(t, self.arm_time, self.arm_q[:, j]) for j in range(self.arm_q.shape[1])]
+        )
 
 
-def run_closed_loop(
-    ball_plan: BallPlan,
-    arm_plan: ArmPlan,
+@dataclass
+class ClosedLoopDiagram:
+    """The closed loop as a Diagram, with handles to its parts.
+
+    Exported ports: outputs ``ball_state`` (9), ``racket_state`` (13, the arm's actual
+    racket, as :class:`RacketState`), ``arm_state`` ([q, v] of the arm's joints) and
+    ``arm_command`` (the saturated joint torques). The reference trajectory can be
+    replaced in a context-free way with ``reference.UpdateTrajectory`` and
+    ``feedforward.UpdateTrajectory`` (a re-planned stroke)."""
+
+    diagram: Diagram
+    scene: Scene
+    kinematics: ArmKinematics
+    ball: BallSimulator
+    controller: InverseDynamicsController
+    reference: TrajectorySource
+    feedforward: TrajectorySource
+    ball_log: object
+    arm_log: object
+    torque_log: object
+
+
+def build_closed_loop(
+    arm_trajectory,
     params: Params,
-    extra_time: float = 0.25,
+    cell: RobotCell | None = None,
     sample_rate: float = 1000.0,
-) -> ClosedLoopResult:
-    """Simulates the request's ball and the arm tracking ``arm_plan`` until the return
-    has landed (``extra_time`` after the planned landing) or the ball ends."""
-    started = time.perf_counter()
+) -> ClosedLoopDiagram:
+    """Builds (does not run) the closed loop: the cell's continuous MultibodyPlant arm
+    tracking ``arm_trajectory`` (q(t)) with an inverse-dynamics controller (its own copy of
+    the arm model, the cell's gains, the planned acceleration fed forward, torques
+    saturated at the actuators' limits), and the ball system reading the racket's actual
+    pose and velocity from the plant."""
     builder = DiagramBuilder()
-    scene = add_scene(builder, time_step=0.0)
+    scene = add_scene(builder, time_step=0.0, cell=cell)
     plant = scene.plant
-    controller_plant, _ = make_arm_plant()
+    kinematics = ArmKinematics(scene=scene)
+    n, gains = kinematics.num_joints, scene.cell.gains
+    controller_plant = make_arm_plant(scene.cell)[0]
     controller = builder.AddSystem(
         InverseDynamicsController(
             controller_plant,
-            np.full(6, KP),
-            np.full(6, KI),
-            np.full(6, KD),
+            np.full(n, gains.kp),
+            np.full(n, gains.ki),
+            np.full(n, gains.kd),
             has_reference_acceleration=True,
         )
     )
-    trajectory = arm_plan.trajectory
     reference = builder.AddSystem(
-        TrajectorySource(trajectory, output_derivative_order=1, zero_derivatives_beyond_limits=True)
+        TrajectorySource(
+            arm_trajectory, output_derivative_order=1, zero_derivatives_beyond_limits=True
+        )
     )
-    feedforward = builder.AddSystem(TrajectorySource(trajectory.MakeDerivative(2)))
-    kinematics = ArmKinematics(plant, scene.racket_frame)
+    feedforward = builder.AddSystem(TrajectorySource(arm_trajectory.MakeDerivative(2)))
     limit = kinematics.effort_limit
     saturation = builder.AddSystem(Saturation(-limit, limit))
-    builder.Connect(
-        plant.get_state_output_port(scene.arm), controller.get_input_port_estimated_state()
-    )
+    arm_state = plant.get_state_output_port(scene.arm)
+    builder.Connect(arm_state, controller.get_input_port_estimated_state())
     builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
     builder.Connect(feedforward.get_output_port(), controller.get_input_port_desired_acceleration())
     builder.Connect(controller.get_output_port_control(), saturation.get_input_port())
@@ -132,38 +154,90 @@ def run_closed_loop(
     adapter = builder.AddSystem(RacketStateFromPlant(scene))
     builder.Connect(plant.get_state_output_port(), adapter.get_input_port())
     ball = builder.AddSystem(BallSimulator(params))
+    ball.set_name("ball")
     builder.Connect(adapter.get_output_port(), ball.get_racket_input_port())
-    ball_log = LogVectorOutput(ball.get_output_port(), builder, publish_period=1.0 / sample_rate)
-    arm_log = LogVectorOutput(
-        plant.get_state_output_port(scene.arm), builder, publish_period=1.0 / sample_rate
-    )
+    builder.ExportOutput(ball.get_output_port(), "ball_state")
+    builder.ExportOutput(adapter.get_output_port(), "racket_state")
+    builder.ExportOutput(arm_state, "arm_state")
+    builder.ExportOutput(saturation.get_output_port(), "arm_command")
+    period = 1.0 / sample_rate
+    ball_log = LogVectorOutput(ball.get_output_port(), builder, publish_period=period)
+    arm_log = LogVectorOutput(arm_state, builder, publish_period=period)
     torque_log = LogVectorOutput(
-        controller.get_output_port_control(), builder, publish_period=1.0 / sample_rate
+        controller.get_output_port_control(), builder, publish_period=period
     )
-    diagram = builder.Build()
+    return ClosedLoopDiagram(
+        diagram=builder.Build(),
+        scene=scene,
+        kinematics=kinematics,
+        ball=ball,
+        controller=controller,
+        reference=reference,
+        feedforward=feedforward,
+        ball_log=ball_log,
+        arm_log=arm_log,
+        torque_log=torque_log,
+    )
 
-    simulator = Simulator(diagram)
+
+@dataclass
+class ClosedLoopRun:
+    """A finished simulation of a :class:`ClosedLoopDiagram`."""
+
+    ball: BallRun
+    arm_time: np.ndarray
+    arm_state: np.ndarray  # (N, 2 joints): [q, v]
+    torque: np.ndarray  # (N, joints), before saturation
+    wall_time_s: float
+
+
+def simulate_closed_loop(
+    loop: ClosedLoopDiagram,
+    ball_state: np.ndarray,
+    end_time: float,
+    q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    racket_speed: float | None = None,
+) -> ClosedLoopRun:
+    """Runs ``loop`` from the ball's state and the arm's (default: the reference at t = 0,
+    at rest) until ``end_time`` or the ball's run ends. ``racket_speed`` bounds the blade's
+    speed for the integrator's step (default: the cell's largest racket speed)."""
+    started = time.perf_counter()
+    kinematics = loop.kinematics
+    n = kinematics.num_joints
+    simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
+    plant = loop.scene.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(plant_context, scene.arm, trajectory.value(0.0)[:, 0])
-    plant.SetVelocities(plant_context, scene.arm, np.zeros(6))
-    ball.set_ball_state(ball.GetMyMutableContextFromRoot(context), ball_plan.request.initial_state)
+    reference = loop.reference.get_output_port().Eval(loop.reference.GetMyContextFromRoot(context))
+    plant.SetPositions(plant_context, loop.scene.arm, reference[0:n] if q0 is None else q0)
+    plant.SetVelocities(plant_context, loop.scene.arm, np.zeros(n) if v0 is None else v0)
+    loop.ball.set_ball_state(loop.ball.GetMyMutableContextFromRoot(context), ball_state)
     context.SetAccuracy(DEFAULT_ACCURACY)
+    speed = loop.scene.cell.max_racket_speed if racket_speed is None else racket_speed
     simulator.get_mutable_integrator().set_maximum_step_size(
-        resolving_max_step(
-            ball_plan.request.initial_state, params, _peak_blade_speed(arm_plan, kinematics, params)
-        )
+        resolving_max_step(ball_state, loop.ball.params, speed)
     )
     simulator.Initialize()
-    end = ball_plan.hit.time + ball_plan.landing_time_after_hit + extra_time
-    status = simulator.AdvanceTo(end)
-    run = collect_ball_run(simulator, ball, ball_log, status, time.perf_counter() - started)
-    arm = arm_log.FindLog(context)
-    torques = torque_log.FindLog(context).data().T
-    hit, landing, reason = landing_after_hit(run, params)
+    status = simulator.AdvanceTo(end_time)
+    wall = time.perf_counter() - started
+    run = collect_ball_run(simulator, loop.ball, loop.ball_log, status, wall)
+    arm = loop.arm_log.FindLog(context)
+    torques = loop.torque_log.FindLog(context).data().T
+    return ClosedLoopRun(run, arm.sample_times(), arm.data().T, torques, wall)
+
+
+def judge_closed_loop(
+    loop: ClosedLoopDiagram, run: ClosedLoopRun, ball_plan: BallPlan, params: Params
+) -> ClosedLoopResult:
+    """Where the simulated return went, against the plan: legal or not and why, landing
+    errors, the racket's actual state at the hit against the planned one."""
+    kinematics = loop.kinematics
+    n = kinematics.num_joints
+    hit, landing, reason = landing_after_hit(run.ball, params)
     racket_at_hit = racket_error = velocity_error = None
     if hit is not None:
-        racket_at_hit = _racket_at(kinematics, arm.sample_times(), arm.data().T, hit.time)
+        racket_at_hit = _racket_at(kinematics, run.arm_time, run.arm_state, hit.time)
         racket_error = float(np.linalg.norm(racket_at_hit.position - ball_plan.hit.racket_position))
         velocity_error = float(
             np.linalg.norm(racket_at_hit.velocity - ball_plan.hit.racket_velocity)
@@ -175,7 +249,7 @@ def run_closed_loop(
             np.linalg.norm(landing.position[0:2] - ball_plan.landing_position[0:2])
         )
     return ClosedLoopResult(
-        legal=reason == "legal return",
+        legal=reason == LEGAL_RETURN,
         reason=reason,
         hit=hit,
         landing=landing,
@@ -184,12 +258,33 @@ def run_closed_loop(
         racket_at_hit=racket_at_hit,
         racket_position_error_m=racket_error,
         racket_velocity_error_m_s=velocity_error,
-        ball=run,
-        arm_time=arm.sample_times(),
-        arm_q=arm.data().T[:, 0:6],
-        arm_torque_peak_fraction=float(np.max(np.abs(torques) / limit)),
-        wall_time_s=time.perf_counter() - started,
+        ball=run.ball,
+        arm_time=run.arm_time,
+        arm_q=run.arm_state[:, 0:n],
+        arm_torque_peak_fraction=float(np.max(np.abs(run.torque) / kinematics.effort_limit)),
+        wall_time_s=run.wall_time_s,
     )
+
+
+def run_closed_loop(
+    ball_plan: BallPlan,
+    arm_plan: ArmPlan,
+    params: Params,
+    extra_time: float = 0.25,
+    sample_rate: float = 1000.0,
+    cell: RobotCell | None = None,
+) -> ClosedLoopResult:
+    """Builds, runs and judges the closed loop of one planned rally: the request's ball
+    and the arm tracking ``arm_plan`` until the return has landed (``extra_time`` after
+    the planned landing) or the ball's run ends."""
+    started = time.perf_counter()
+    loop = build_closed_loop(arm_plan.trajectory, params, cell, sample_rate)
+    end = ball_plan.hit.time + ball_plan.landing_time_after_hit + extra_time
+    speed = _peak_blade_speed(arm_plan, loop.kinematics, params)
+    run = simulate_closed_loop(loop, ball_plan.request.initial_state, end, racket_speed=speed)
+    result = judge_closed_loop(loop, run, ball_plan, params)
+    result.wall_time_s = time.perf_counter() - started
+    return result
 
 
 def _peak_blade_speed(arm_plan: ArmPlan, kinematics: ArmKinematics, params: Params) -> float:
@@ -204,7 +299,8 @@ def _peak_blade_speed(arm_plan: ArmPlan, kinematics: ArmKinematics, params: Para
 
 def _racket_at(kinematics: ArmKinematics, times, states, t) -> RacketState:
     """The racket's pose and velocity at time t, from the arm's logged state."""
+    n = kinematics.num_joints
     x = np.array([np.interp(t, times, states[:, j]) for j in range(states.shape[1])])
-    X = kinematics.racket_pose(x[0:6])
-    v, w = kinematics.racket_velocity(x[0:6], x[6:12])
+    X = kinematics.racket_pose(x[0:n])
+    v, w = kinematics.racket_velocity(x[0:n], x[n : 2 * n])
     return RacketState(X.translation().copy(), X.rotation().matrix().copy(), v, w)

@@ -21,15 +21,7 @@ from drake_tt.planning.ball_program import (
     PlannerOptions,
     plan_ball,
 )
-from drake_tt.robot.scene import HOME_Q, ArmKinematics, HittingVolume
-
-# When the arm cannot play a hit, the ball is re-planned with the hit kept further from
-# the edges of the arm's reach (the ball program's optimum tends to lie on the hitting
-# volume's front face, where the arm is most stretched).
-RETRY_VOLUMES = (
-    HittingVolume(x=(-1.85, -1.55), y=(-0.45, 0.45), z=(0.05, 0.40)),
-    HittingVolume(x=(-1.80, -1.60), y=(-0.35, 0.35), z=(0.10, 0.35)),
-)
+from drake_tt.robot.scene import ArmKinematics
 
 
 class RallyStatus(str, enum.Enum):
@@ -90,17 +82,17 @@ def plan_rally(
     options: PlannerOptions | None = None,
     arm_options: ArmOptions | None = None,
     kinematics: ArmKinematics | None = None,
-    q_start: np.ndarray = HOME_Q,
+    q_start: np.ndarray | None = None,
     closed_loop: bool = True,
 ) -> RallyPlan:
     """Plans the hit, the stroke, and checks both in the closed-loop simulation.
 
     A ball the arm cannot reach is reported, not attempted. When the arm cannot play the
     planned hit, the ball is re-planned with the hit kept away from the edges of the
-    arm's reach (:data:`RETRY_VOLUMES`); a stroke still outside the arm's limits is
+    arm's reach (the cell's ``retry_volumes``); a stroke still outside the arm's limits is
     reported and not simulated."""
     kinematics = kinematics or ArmKinematics()
-    options = options or PlannerOptions()
+    options = options or PlannerOptions.for_cell(kinematics.cell)
     ball = plan_ball(request, params, options)
     rally = RallyPlan(ball=ball, timings={"ball": ball.solve_time_s, "arm": 0.0})
     if ball.hit is None:
@@ -109,7 +101,7 @@ def plan_rally(
     arm = plan_arm(ball.hit, kinematics, q_start, arm_options)
     rally.arm = arm
     rally.timings["arm"] += arm.solve_time_s
-    for volume in RETRY_VOLUMES:
+    for volume in kinematics.cell.retries():
         if arm.status == ARM_SOLVED:
             break
         retry = plan_ball(request, params, replace(options, workspace=volume))
@@ -125,7 +117,7 @@ def plan_rally(
         return rally
     if closed_loop:
         started = time.perf_counter()
-        rally.closed_loop = run_closed_loop(ball, arm, params)
+        rally.closed_loop = run_closed_loop(ball, arm, params, cell=kinematics.cell)
         rally.timings["closed_loop"] = time.perf_counter() - started
         loop = rally.closed_loop
         rally.message = (

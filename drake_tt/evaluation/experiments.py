@@ -17,6 +17,7 @@ from drake_tt.evaluation.scenarios import BACKSPIN, TOPSPIN
 from drake_tt.output.plots import Trace, plot_traces
 from drake_tt.output.visualization import SceneReplay, start_meshcat
 from drake_tt.planning.ball_program import PlannerOptions
+from drake_tt.robot.cell import RobotCell
 from drake_tt.robot.scene import ArmKinematics
 
 
@@ -25,18 +26,25 @@ def _elevation_deg(normal: np.ndarray) -> float:
 
 
 def run_spin_experiment(
-    out: str, params: Params, solver: str = "snopt", replays: bool = True
+    out: str,
+    params: Params,
+    solver: str = "snopt",
+    replays: bool = True,
+    cell: RobotCell | None = None,
 ) -> dict:
     """Runs both strokes; writes ``<name>.html`` replays, ``spin_experiment.png`` and
     ``demo.json`` into ``out``; returns the rows and whether the result holds."""
-    kinematics = ArmKinematics()
+    kinematics = ArmKinematics(cell)
     meshcat = start_meshcat() if replays else None
     rows, traces = [], []
     for scenario, color in ((TOPSPIN, "tab:red"), (BACKSPIN, "tab:blue")):
         started = time.perf_counter()
         print(f"{scenario.name}: planning and simulating ...", flush=True)
         rally = plan_rally(
-            scenario.request(), params, PlannerOptions(solver=solver), kinematics=kinematics
+            scenario.request(),
+            params,
+            PlannerOptions.for_cell(kinematics.cell, solver=solver),
+            kinematics=kinematics,
         )
         print(
             f"{scenario.name}: done in {time.perf_counter() - started:.2f} s ({rally.message})",
@@ -46,8 +54,8 @@ def run_spin_experiment(
         row = {
             "scenario": scenario.name,
             "spin_rad_s": list(scenario.spin),
-            "status": ball.status,
-            "arm_status": arm.status if arm else None,
+            "status": ball.status.value,
+            "arm_status": arm.status.value if arm else None,
             "ok": rally.ok,
             "planned_elevation_deg": float(np.degrees(ball.hit.elevation)) if ball.hit else None,
             "closed_loop_elevation_deg": None,
@@ -62,7 +70,7 @@ def run_spin_experiment(
                     np.linalg.norm(loop.landing.position[0:2] - np.array(scenario.target))
                 )
             if meshcat is not None:
-                replay = SceneReplay(meshcat, params)
+                replay = SceneReplay(meshcat, params, cell=kinematics.cell)
                 replay.record(loop.ball, arm_positions=loop.arm_positions)
                 html = os.path.join(out, f"{scenario.name}.html")
                 with open(html, "w") as f:

@@ -28,7 +28,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tt.core.params import Params
-from drake_tt.robot.scene import HOME_Q, add_scene
+from drake_tt.robot.cell import RobotCell
+from drake_tt.robot.scene import add_scene
 from drake_tt.sim.simulator import BallRun, RacketState
 
 BALL_ORANGE = Rgba(1.0, 0.45, 0.0, 1.0)
@@ -70,12 +71,19 @@ def _free_racket_frames(meshcat: Meshcat, radius: float) -> None:
 class SceneReplay:
     """The scene on a Meshcat, and a recorder of replays over it."""
 
-    def __init__(self, meshcat: Meshcat, params: Params, options: ReplayOptions | None = None):
+    def __init__(
+        self,
+        meshcat: Meshcat,
+        params: Params,
+        options: ReplayOptions | None = None,
+        cell: RobotCell | None = None,
+    ):
         self.meshcat = meshcat
         self.params = params
         self.options = options or ReplayOptions()
         builder = DiagramBuilder()
-        self.scene = add_scene(builder)
+        self.scene = add_scene(builder, cell=cell)
+        self.home = self.scene.cell.home
         self.visualizer = MeshcatVisualizer.AddToBuilder(
             builder,
             self.scene.scene_graph,
@@ -124,7 +132,7 @@ class SceneReplay:
         for k in range(frames):
             t = k / options.fps
             replay_time = t * options.slowdown
-            q = HOME_Q if arm_positions is None else arm_positions(t)
+            q = self.home if arm_positions is None else arm_positions(t)
             plant.SetPositions(self.plant_context, self.scene.arm, np.asarray(q, dtype=float))
             self.context.SetTime(replay_time)
             self.diagram.ForcedPublish(self.context)
@@ -179,10 +187,11 @@ def write_ball_replay(
     free_racket: RacketState | None = None,
     meshcat: Meshcat | None = None,
     options: ReplayOptions | None = None,
+    cell: RobotCell | None = None,
 ) -> Meshcat:
     """Records ``ball`` on ``meshcat`` (a new one if None) and writes the HTML to ``path``."""
     meshcat = meshcat or start_meshcat()
-    replay = SceneReplay(meshcat, params, options)
+    replay = SceneReplay(meshcat, params, options, cell=cell)
     replay.record(ball, free_racket=free_racket)
     if path:
         with open(path, "w") as f:

@@ -10,7 +10,7 @@ order 5 over the whole motion with a fixed duration (hit time + recovery time), 
 than joint positions, velocities and accelerations per knot of the ball program's grid.
 Why: the ball program's grid has no knots before the bounce (the incoming flight is
 condensed), a spline is C³ so the torques it asks for are smooth, it has far fewer
-variables (6 × 14 control points), and by the convex-hull property its velocity and
+variables (joints × 14 control points), and by the convex-hull property its velocity and
 acceleration bounds hold along the *whole* trajectory, not only at knots. Angles are
 continuous from the start state with a cost to stay near home, so no joint winds round
 (report §IV-F); the hit configuration is seeded by inverse kinematics near home.
@@ -38,7 +38,7 @@ from pydrake.trajectories import BsplineTrajectory
 
 from drake_tt.planning.ball_program import RacketHit
 from drake_tt.robot.arm_check import HitTolerances, check_stroke, inverse_dynamics
-from drake_tt.robot.scene import HOME_Q, ArmKinematics, models_dir
+from drake_tt.robot.scene import ArmKinematics
 
 
 class ArmStatus(str, enum.Enum):
@@ -78,7 +78,7 @@ class ArmPlan:
     trajectory: BsplineTrajectory | None = None
     joint_names: list[str] = field(default_factory=list)
     time: np.ndarray | None = None  # samples (s)
-    q: np.ndarray | None = None  # (N, 6)
+    q: np.ndarray | None = None  # (N, joints)
     qdot: np.ndarray | None = None
     qddot: np.ndarray | None = None
     torque: np.ndarray | None = None  # inverse dynamics along the plan, N m
@@ -106,17 +106,19 @@ def _velocity_constraint(kinematics: ArmKinematics, target: np.ndarray, toleranc
         kinematics.racket_frame,
     )
 
+    n = kinematics.num_joints
+
     def velocity(x):
         if x.dtype == object:
-            plant_ad.SetPositions(context_ad, x[0:6])
-            plant_ad.SetVelocities(context_ad, x[6:12])
+            plant_ad.SetPositions(context_ad, x[0:n])
+            plant_ad.SetVelocities(context_ad, x[n : 2 * n])
             return frame_ad.CalcSpatialVelocityInWorld(context_ad).translational()
-        plant.SetPositions(context, x[0:6])
-        plant.SetVelocities(context, x[6:12])
+        plant.SetPositions(context, x[0:n])
+        plant.SetVelocities(context, x[n : 2 * n])
         return frame.CalcSpatialVelocityInWorld(context).translational()
 
     scratch = MathematicalProgram()
-    x = scratch.NewContinuousVariables(12)
+    x = scratch.NewContinuousVariables(2 * n)
     binding = scratch.AddConstraint(
         velocity, target - tolerance, target + tolerance, x, description="racket_velocity_at_hit"
     )
@@ -134,7 +136,8 @@ def hit_configuration(
     as close to ``seed`` as the solver finds (several restarts); None if none found."""
     plant = kinematics.plant
     rng = np.random.default_rng(0)
-    seeds = [seed, HOME_Q] + [HOME_Q + rng.normal(0, 0.5, 6) for _ in range(6)]
+    home, n = kinematics.home, kinematics.num_joints
+    seeds = [seed, home] + [home + rng.normal(0, 0.5, n) for _ in range(6)]
     for q0 in seeds:
         ik = InverseKinematics(plant, with_joint_limits=True)
         ik.AddPositionConstraint(
@@ -148,7 +151,7 @@ def hit_configuration(
             kinematics.racket_frame, [0, 0, 1.0], plant.world_frame(), hit.racket_normal, 0.0, 1e-4
         )
         prog = ik.get_mutable_prog()
-        prog.AddQuadraticErrorCost(0.01 * np.eye(6), HOME_Q, ik.q())
+        prog.AddQuadraticErrorCost(0.01 * np.eye(n), home, ik.q())
         prog.SetInitialGuess(ik.q(), q0)
         result = Solve(prog)
         if result.is_success():
@@ -159,16 +162,18 @@ def hit_configuration(
 def plan_arm(
     hit: RacketHit,
     kinematics: ArmKinematics | None = None,
-    q_start: np.ndarray = HOME_Q,
+    q_start: np.ndarray | None = None,
     options: ArmOptions | None = None,
 ) -> ArmPlan:
     """Plans the stroke for ``hit`` (from the ball program), starting at rest at
     ``q_start`` at t = 0 and ending at rest at home ``recovery_time`` after the hit."""
     options = options or ArmOptions()
     kinematics = kinematics or ArmKinematics()
+    home, n = kinematics.home, kinematics.num_joints
+    q_start = home if q_start is None else np.asarray(q_start, dtype=float)
     started = time.perf_counter()
     plant = kinematics.plant
-    q_hit = hit_configuration(kinematics, hit, HOME_Q)
+    q_hit = hit_configuration(kinematics, hit, home)
     if q_hit is None:
         return ArmPlan(
             status=UNREACHABLE,
@@ -183,17 +188,17 @@ def plan_arm(
     duration = hit.time + options.recovery_time
     s_hit = hit.time / duration
     trajopt = KinematicTrajectoryOptimization(
-        6, options.control_points, options.spline_order, duration
+        n, options.control_points, options.spline_order, duration
     )
     prog = trajopt.get_mutable_prog()
     trajopt.AddDurationConstraint(duration, duration)
     trajopt.AddPositionBounds(kinematics.position_lower, kinematics.position_upper)
     trajopt.AddVelocityBounds(-kinematics.velocity_limit, kinematics.velocity_limit)
     trajopt.AddAccelerationBounds(-kinematics.acceleration_limit, kinematics.acceleration_limit)
-    zero = np.zeros(6)
+    zero = np.zeros(n)
     trajopt.AddPathPositionConstraint(q_start, q_start, 0.0)
     trajopt.AddPathVelocityConstraint(zero, zero, 0.0)
-    trajopt.AddPathPositionConstraint(HOME_Q, HOME_Q, 1.0)
+    trajopt.AddPathPositionConstraint(home, home, 1.0)
     trajopt.AddPathVelocityConstraint(zero, zero, 1.0)
     trajopt.AddPathAccelerationConstraint(zero, zero, 1.0)
     context = plant.CreateDefaultContext()
@@ -238,11 +243,11 @@ def plan_arm(
                 options.smoothness_weight * spacing * (second @ second), is_convex=True
             )
         for i in range(count):
-            prog.AddQuadraticErrorCost(options.home_weight * np.eye(6), HOME_Q, control[:, i])
+            prog.AddQuadraticErrorCost(options.home_weight * np.eye(n), home, control[:, i])
     # Initial guess: through q_start, q_hit and home, linear in s between them.
     s = np.linspace(0.0, 1.0, count)
     points = np.array(
-        [np.interp(s, [0.0, s_hit, 1.0], [q_start[j], q_hit[j], HOME_Q[j]]) for j in range(6)]
+        [np.interp(s, [0.0, s_hit, 1.0], [q_start[j], q_hit[j], home[j]]) for j in range(n)]
     )
     trajopt.SetInitialGuess(
         BsplineTrajectory(trajopt.basis(), [points[:, i : i + 1] for i in range(count)])
@@ -266,7 +271,7 @@ def plan_arm(
     _evaluate(plan, hit, kinematics, options)
     # The verdict comes from an independent check: limits read from the URDF, forward
     # kinematics of a freshly parsed plant at the hit time.
-    check = check_stroke(trajectory, hit, models_dir() / "kr6_arm.urdf", hit_tolerances(options))
+    check = check_stroke(trajectory, hit, kinematics, hit_tolerances(options))
     plan.within_limits = check.within_limits and result.is_success()
     plan.hit_errors = check.hit_errors
     plan.peak_joint_speed_fraction = check.peak_joint_speed_fraction
@@ -316,11 +321,12 @@ def check_arm_plan(
     hit: RacketHit,
     kinematics: ArmKinematics,
     options: ArmOptions | None = None,
-    q_start: np.ndarray = HOME_Q,
+    q_start: np.ndarray | None = None,
 ) -> list[str]:
     """Re-checks the arm plan against its constraints by forward kinematics, numeric
     differentiation of the trajectory and the limits; one message per problem."""
     options = options or ArmOptions()
+    q_start = kinematics.home if q_start is None else q_start
     problems = []
     traj = plan.trajectory
     e = plan.hit_errors
@@ -332,7 +338,7 @@ def check_arm_plan(
         problems.append(f"hit: racket velocity {e['velocity_m_s']:.4f} m/s off")
     if np.max(np.abs(traj.value(0.0)[:, 0] - q_start)) > 1e-6:
         problems.append("start: not at the start configuration")
-    if np.max(np.abs(traj.value(traj.end_time())[:, 0] - HOME_Q)) > 1e-6:
+    if np.max(np.abs(traj.value(traj.end_time())[:, 0] - kinematics.home)) > 1e-6:
         problems.append("end: not at home")
     d1 = traj.MakeDerivative(1)
     if np.max(np.abs(d1.value(traj.end_time())[:, 0])) > 1e-6:

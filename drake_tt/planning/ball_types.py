@@ -16,7 +16,7 @@ from pydrake.math import sin as _sin
 
 from drake_tt.core import physics
 from drake_tt.core.params import Params
-from drake_tt.robot.scene import HITTING_VOLUME, HittingVolume
+from drake_tt.robot.cell import HittingVolume, RobotCell, default_hitting_volume
 
 
 class PlanStatus(str, enum.Enum):
@@ -111,7 +111,7 @@ class PlannerOptions:
     landing_steps: int = 4
     # Knots per phase (report formulation).
     report_knots: int = 12
-    workspace: HittingVolume = HITTING_VOLUME
+    workspace: HittingVolume = field(default_factory=default_hitting_volume)
     max_racket_speed: float = 6.0  # m/s, the arm's reach (peak joint speeds x lever arms)
     max_face_angle: float = math.radians(70.0)  # |elevation|, |azimuth| bounds, rad
     min_approach_speed: float = 0.5  # m/s the ball must close on the face at the hit
@@ -121,6 +121,12 @@ class PlannerOptions:
     time_tolerance: float = 0.01  # s
     constraint_tolerance: float = 1e-6
     max_iterations: int = 500
+
+    @staticmethod
+    def for_cell(cell: RobotCell, **overrides) -> PlannerOptions:
+        """Options whose hitting volume and racket speed are the cell's."""
+        values = {"workspace": cell.volume(), "max_racket_speed": cell.max_racket_speed}
+        return PlannerOptions(**{**values, **overrides})
 
     def __post_init__(self) -> None:
         if self.solver not in ("snopt", "ipopt"):

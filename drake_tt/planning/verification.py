@@ -120,6 +120,9 @@ class BallVerification:
     wall_time_s: float
 
 
+LEGAL_RETURN = "legal return"
+
+
 def landing_after_hit(
     run: BallRun, params: Params
 ) -> tuple[ContactEvent | None, ContactEvent | None, str]:
@@ -144,7 +147,7 @@ def landing_after_hit(
             f"the return landed at {first.position[0:2].round(3).tolist()}, "
             "not on the opponent's half",
         )
-    return hit, first, "legal return"
+    return hit, first, LEGAL_RETURN
 
 
 def free_racket(hit: RacketHit) -> RacketState:
@@ -166,7 +169,7 @@ def verify_ball_plan(plan: BallPlan, params: Params) -> BallVerification:
     duration = hit.time + plan.landing_time_after_hit + 0.2
     run = simulate_ball(plan.request.initial_state, params, duration, racket=racket)
     event, landing, reason = landing_after_hit(run, params)
-    legal = reason == "legal return"
+    legal = reason == LEGAL_RETURN
     wall = time.perf_counter() - started
     if landing is None or event is None:
         return BallVerification(False, reason, None, None, None, event, run, wall)

@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
+
+from drake_tt.robot.cell import RobotCell
 
 _DRAKE_NS = "{http://drake.mit.edu}"
 
@@ -82,24 +83,34 @@ class HitTolerances:
     velocity_m_s: float
 
 
-@lru_cache(maxsize=4)
-def _fresh_kinematics():
-    from drake_tt.robot.scene import ArmKinematics
+_FRESH: dict = {}
 
-    return ArmKinematics()
+
+def _fresh_kinematics(cell: RobotCell):
+    """A plant parsed anew for the cell (one per cell file and process), not the one the
+    program used."""
+    key = (cell.source, cell.name)
+    if key not in _FRESH:
+        from drake_tt.robot.scene import ArmKinematics
+
+        _FRESH[key] = ArmKinematics(cell)
+    return _FRESH[key]
 
 
 def check_stroke(
     trajectory,
     hit,
-    urdf: str | Path,
+    program_kinematics,
     tolerances: HitTolerances,
     samples: int = 400,
 ) -> ArmCheck:
     """Checks the joint trajectory ``trajectory`` (a Drake trajectory of q(t)) against the
-    limits in ``urdf`` and the planned racket state ``hit`` (a ``RacketHit``)."""
-    kinematics = _fresh_kinematics()
-    limits = urdf_joint_limits(urdf)
+    limits in the cell's arm URDF file and the planned racket state ``hit`` (a
+    ``RacketHit``), by forward kinematics of a freshly parsed plant of the cell of
+    ``program_kinematics`` (the kinematics the program used; only its cell is taken)."""
+    cell = program_kinematics.cell
+    kinematics = _fresh_kinematics(cell)
+    limits = urdf_joint_limits(cell.model_path(cell.arm_model))
     by_name = {j.name: j for j in limits}
     names = kinematics.joint_names
     joints = [by_name[n] for n in names]

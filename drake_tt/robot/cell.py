@@ -5,9 +5,10 @@ YAML loading (:func:`pydrake.common.yaml.yaml_load_typed`).
 Joint names, counts and limits are not part of the cell: they come from the models (the
 plant parsed from the URDF). The shipped cells live in ``drake_tt/robot/cells/`` (``kr6``, the
 default); any YAML file of the same schema is a cell too.
-"""
 
-from __future__ import annotations
+(No ``from __future__ import annotations`` here: Drake's YAML loader reads the field types
+at run time.)
+"""
 
 import math
 from dataclasses import dataclass, field
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
 
 DEFAULT_CELL = "kr6"
 
@@ -41,6 +43,31 @@ class TrackingGains:
     kp: float = 900.0
     kd: float = 60.0
     ki: float = 0.0
+
+
+@dataclass(frozen=True)
+class HittingVolume:
+    """A cell's hitting volume: the box (in W, m) where its arm can meet the ball with
+    the face towards +x (tests sample the default cell's and check every point by inverse
+    kinematics)."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    z: tuple[float, float]
+
+    @staticmethod
+    def of(volume: Volume) -> "HittingVolume":
+        return HittingVolume(x=tuple(volume.x), y=tuple(volume.y), z=tuple(volume.z))
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        return all(
+            lo - margin <= p[i] <= hi + margin
+            for i, (lo, hi) in enumerate((self.x, self.y, self.z))
+        )
+
+    @property
+    def center(self) -> np.ndarray:
+        return np.array([np.mean(self.x), np.mean(self.y), np.mean(self.z)])
 
 
 @dataclass
@@ -69,13 +96,32 @@ class RobotCell:
             local = Path(self.source).parent / file_name
             if local.is_file():
                 return local
-        from drake_tt.robot.scene import models_dir
-
         return models_dir() / file_name
 
     @property
     def home(self) -> np.ndarray:
         return np.array(self.home_q, dtype=float)
+
+    def volume(self) -> HittingVolume:
+        return HittingVolume.of(self.hitting_volume)
+
+    def retries(self) -> tuple[HittingVolume, ...]:
+        return tuple(HittingVolume.of(v) for v in self.retry_volumes)
+
+    def base_pose(self) -> RigidTransform:
+        """X_W,base: the arm's base frame in W."""
+        rpy = RollPitchYaw(np.radians(self.base_rpy_deg))
+        return RigidTransform(rpy, np.array(self.base_position, dtype=float))
+
+
+def models_dir() -> Path:
+    """The folder of the shipped URDFs and their package.xml."""
+    return Path(str(resources.files("drake_tt.models")))
+
+
+def default_hitting_volume() -> HittingVolume:
+    """The default cell's hitting volume."""
+    return load_cell().volume()
 
 
 def shipped_cells() -> list[str]:

@@ -4,14 +4,14 @@
 optimiser, the closed loop, the replays) builds on it. :class:`ArmKinematics` holds the
 racket's forward kinematics and the arm's limits.
 
-The arm stands behind our end of the table (x < 0) on a pedestal, facing +x.
+Which arm, where it stands and its ready pose come from the robot cell
+(:mod:`drake_tt.robot.cell`); the default cell's arm stands behind our end of the table
+(x < 0) on a pedestal, facing +x.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Box, SceneGraph
@@ -21,54 +21,15 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import Context, DiagramBuilder
 
-ARM_JOINTS = ("joint_a1", "joint_a2", "joint_a3", "joint_a4", "joint_a5", "joint_a6")
-
-# Where the arm's base frame stands in W (m): 0.83 m behind the end line (x = -1.37), on
-# a pedestal whose top is 0.25 m below the playing surface, so the shoulder (A2) is
-# 0.15 m above the table.
-ARM_BASE_POSITION = (-2.2, 0.0, -0.25)
-
-# Joint angles (rad) of the ready pose: the racket's face centre at (-1.65, 0, 0.25) m,
-# in the middle of the hitting volume, its normal along +x (towards the opponent), the
-# handle pointing sideways. Found by inverse kinematics, rounded to 1e-4 rad.
-HOME_Q = np.array([-0.3532, -1.179, 1.6667, -2.2986, -1.5295, -0.5923])
-
-
-@dataclass(frozen=True)
-class HittingVolume:
-    """The box (in W, m) where the arm can meet the ball with the face towards +x.
-
-    Behind our end line (x = -1.37 m) and above the table's height; tests sample it and
-    check that every point is reachable with the racket's normal along +x.
-    """
-
-    x: tuple[float, float] = (-1.85, -1.45)
-    y: tuple[float, float] = (-0.55, 0.55)
-    z: tuple[float, float] = (0.05, 0.45)
-
-    def contains(self, p: np.ndarray, margin: float = 0.0) -> bool:
-        return all(
-            lo - margin <= p[i] <= hi + margin
-            for i, (lo, hi) in enumerate((self.x, self.y, self.z))
-        )
-
-    @property
-    def center(self) -> np.ndarray:
-        return np.array([np.mean(self.x), np.mean(self.y), np.mean(self.z)])
-
-
-HITTING_VOLUME = HittingVolume()
-
-
-def models_dir() -> Path:
-    """The folder of the shipped URDFs and their package.xml."""
-    return Path(str(resources.files("drake_tt.models")))
+from drake_tt.core.params import TableGeometry
+from drake_tt.robot.cell import CellError, RobotCell, load_cell, models_dir
 
 
 @dataclass
 class Scene:
     """Handles to what :func:`add_scene` added."""
 
+    cell: RobotCell
     plant: MultibodyPlant
     scene_graph: SceneGraph
     arm: ModelInstanceIndex
@@ -78,91 +39,125 @@ class Scene:
     flange_frame: Frame  # tool0
 
 
-def _load(plant: MultibodyPlant) -> tuple[ModelInstanceIndex, ...]:
+def _load(plant: MultibodyPlant, cell: RobotCell) -> tuple[ModelInstanceIndex, ...]:
     parser = Parser(plant)
     parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
-    (arm,) = parser.AddModels(str(models_dir() / "kr6_arm.urdf"))
-    (racket,) = parser.AddModels(str(models_dir() / "racket.urdf"))
-    (table,) = parser.AddModels(str(models_dir() / "table.urdf"))
+    (arm,) = parser.AddModels(str(cell.model_path(cell.arm_model)))
+    (racket,) = parser.AddModels(str(cell.model_path(cell.racket_model)))
+    (table,) = parser.AddModels(str(cell.model_path(cell.table_model)))
     world = plant.world_frame()
-    X_WBase = RigidTransform(np.array(ARM_BASE_POSITION))
-    plant.WeldFrames(world, plant.GetFrameByName("base_link", arm), X_WBase)
+    plant.WeldFrames(world, plant.GetFrameByName(cell.base_frame, arm), cell.base_pose())
     plant.WeldFrames(
-        plant.GetFrameByName("tool0", arm), plant.GetFrameByName("racket_handle", racket)
+        plant.GetFrameByName(cell.flange_frame, arm),
+        plant.GetFrameByName(cell.racket_handle_frame, racket),
     )
     plant.WeldFrames(world, plant.GetFrameByName("table", table))
-    # The pedestal under the base, from the floor (z = -0.76) up to the base.
-    floor_z = -0.76
-    height = ARM_BASE_POSITION[2] - floor_z
-    pedestal = RigidTransform(
-        np.array([ARM_BASE_POSITION[0], ARM_BASE_POSITION[1], floor_z + 0.5 * height])
-    )
-    if plant.geometry_source_is_registered():
+    if cell.pedestal_width > 0.0 and plant.geometry_source_is_registered():
+        # The pedestal under the base, from the floor up to the base.
+        floor_z = TableGeometry().floor_height
+        x, y, top = cell.base_position
+        height = top - floor_z
         plant.RegisterVisualGeometry(
             plant.world_body(),
-            pedestal,
-            Box(0.35, 0.35, height),
+            RigidTransform(np.array([x, y, floor_z + 0.5 * height])),
+            Box(cell.pedestal_width, cell.pedestal_width, height),
             "pedestal",
             np.array([0.3, 0.3, 0.32, 1.0]),
         )
     return arm, racket, table
 
 
-def add_scene(builder: DiagramBuilder, time_step: float = 0.0) -> Scene:
-    """Adds plant + scene graph with arm, racket and table to ``builder`` (finalised).
+def add_scene(
+    builder: DiagramBuilder, time_step: float = 0.0, cell: RobotCell | None = None
+) -> Scene:
+    """Adds plant + scene graph with the ``cell``'s arm, racket and table to ``builder``
+    (finalised); the default cell when ``cell`` is None.
 
     ``time_step = 0`` gives a continuous plant, which the ball's witness functions need
     (the racket's pose then changes smoothly within an integration step).
     """
+    cell = cell or load_cell()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
-    arm, racket, table = _load(plant)
+    arm, racket, table = _load(plant, cell)
     plant.Finalize()
     return Scene(
+        cell=cell,
         plant=plant,
         scene_graph=scene_graph,
         arm=arm,
         racket_model=racket,
         table=table,
-        racket_frame=plant.GetFrameByName("racket", racket),
-        flange_frame=plant.GetFrameByName("tool0", arm),
+        racket_frame=plant.GetFrameByName(cell.racket_frame, racket),
+        flange_frame=plant.GetFrameByName(cell.flange_frame, arm),
     )
 
 
-def make_arm_plant() -> tuple[MultibodyPlant, Frame]:
-    """A finalised stand-alone plant (no scene graph) for kinematics; and its racket frame."""
+def make_arm_plant(
+    cell: RobotCell | None = None,
+) -> tuple[MultibodyPlant, Frame, ModelInstanceIndex]:
+    """A finalised stand-alone plant (no scene graph) of the ``cell`` for kinematics; its
+    racket frame and the arm's model instance."""
+    cell = cell or load_cell()
     plant = MultibodyPlant(time_step=0.0)
-    _, racket, _ = _load(plant)
+    arm, racket, _ = _load(plant, cell)
     plant.Finalize()
-    return plant, plant.GetFrameByName("racket", racket)
+    return plant, plant.GetFrameByName(cell.racket_frame, racket), arm
 
 
 class ArmKinematics:
-    """Forward kinematics of the racket frame R and the arm's limits.
+    """Forward kinematics of the racket frame R and the arm's limits, for one cell.
 
-    Works on a plant from :func:`add_scene` or :func:`make_arm_plant`. Positions q and
-    velocities v are the six arm joints (A1..A6), in the plant's order.
+    Works on a plant from :func:`add_scene` (pass its :class:`Scene`) or builds its own
+    (:func:`make_arm_plant`). The arm's joints — their names, count and limits — come from
+    the plant: every one-degree-of-freedom joint of the arm's model instance, in the
+    plant's order; efforts from the actuators on them. Positions q and velocities v are
+    those joints'.
     """
 
-    def __init__(self, plant: MultibodyPlant | None = None, racket_frame: Frame | None = None):
-        if plant is None:
-            plant, racket_frame = make_arm_plant()
+    def __init__(self, cell: RobotCell | None = None, scene: Scene | None = None):
+        if scene is not None:
+            cell, plant, frame, arm = scene.cell, scene.plant, scene.racket_frame, scene.arm
+        else:
+            cell = cell or load_cell()
+            plant, frame, arm = make_arm_plant(cell)
+        self.cell = cell
         self.plant = plant
-        self.racket_frame = racket_frame
+        self.racket_frame = frame
+        self.arm = arm
         self.context: Context = plant.CreateDefaultContext()
-        joints = [plant.GetJointByName(name) for name in ARM_JOINTS]
-        self.joint_names = list(ARM_JOINTS)
+        joints = [plant.get_joint(i) for i in plant.GetJointIndices(arm)]
+        joints = [j for j in joints if j.num_positions() == 1]
+        if sum(j.num_positions() for j in joints) != plant.num_positions():
+            raise CellError(f"cell {cell.name}: only the arm may have joints in the plant")
+        joints.sort(key=lambda j: j.position_start())
+        self.joint_names = [j.name() for j in joints]
+        self.num_joints = len(joints)
         self.position_lower = np.array([j.position_lower_limits()[0] for j in joints])
         self.position_upper = np.array([j.position_upper_limits()[0] for j in joints])
         self.velocity_limit = np.array([j.velocity_upper_limits()[0] for j in joints])
         self.acceleration_limit = np.array([j.acceleration_upper_limits()[0] for j in joints])
-        self.effort_limit = np.array(
-            [plant.GetJointActuatorByName(f"motor_a{i}").effort_limit() for i in range(1, 7)]
-        )
+        effort = {}
+        for index in plant.GetJointActuatorIndices(arm):
+            actuator = plant.get_joint_actuator(index)
+            effort[actuator.joint().name()] = actuator.effort_limit()
+        missing = [n for n in self.joint_names if n not in effort]
+        if missing:
+            raise CellError(f"cell {cell.name}: joints without an actuator: {missing}")
+        self.effort_limit = np.array([effort[n] for n in self.joint_names])
+        if len(cell.home_q) != self.num_joints:
+            raise CellError(
+                f"cell {cell.name}: home_q has {len(cell.home_q)} angles for "
+                f"{self.num_joints} joints ({', '.join(self.joint_names)})"
+            )
+        self.home = cell.home
+        self.hitting_volume = cell.volume()
+        self.urdf = cell.model_path(cell.arm_model)
 
     def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         self.plant.SetPositions(self.context, np.asarray(q, dtype=float))
         self.plant.SetVelocities(
-            self.context, np.zeros(6) if v is None else np.asarray(v, dtype=float)
+            self.context,
+            np.zeros(self.num_joints) if v is None else np.asarray(v, dtype=float),
         )
 
     def racket_pose(self, q: np.ndarray) -> RigidTransform:
