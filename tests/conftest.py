@@ -1,6 +1,8 @@
 """Shared fixtures: default and simplified parameter sets."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import pytest
 
@@ -19,3 +21,46 @@ def vacuum() -> Params:
     return dataclasses.replace(
         p, ball=dataclasses.replace(p.ball, drag_coefficient=0.0, magnus_coefficient=0.0)
     )
+
+
+# -- every JSON document the CLI writes in a test is validated against its schema ------
+
+SCHEMAS = Path(__file__).resolve().parent.parent / "docs" / "schema"
+VALIDATED = {"simulate": 0, "plan": 0}
+
+
+def schema_validator(kind: str):
+    from jsonschema import Draft202012Validator
+
+    schema = json.loads((SCHEMAS / f"{kind}.schema.json").read_text())
+    Draft202012Validator.check_schema(schema)
+    return Draft202012Validator(schema)
+
+
+_VALIDATORS = {}
+
+
+def validate_document(document: dict) -> str:
+    """Validates a CLI document against its schema (simulate or plan); returns the kind."""
+    kind = "simulate" if "trajectory" in document else "plan"
+    if kind not in _VALIDATORS:
+        _VALIDATORS[kind] = schema_validator(kind)
+    # The document as a reader gets it: through the JSON text.
+    from drake_tt.output.serialize import dumps
+
+    _VALIDATORS[kind].validate(json.loads(dumps(document)))
+    VALIDATED[kind] += 1
+    return kind
+
+
+@pytest.fixture(autouse=True)
+def _validate_cli_json(monkeypatch):
+    from drake_tt.app import cli
+
+    original = cli._write_json
+
+    def checked(destination, payload):
+        validate_document(payload)
+        return original(destination, payload)
+
+    monkeypatch.setattr(cli, "_write_json", checked)

@@ -8,7 +8,6 @@ schema the README documents.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 import sys
@@ -324,19 +323,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _finite(value: Any) -> Any:
-    """``value`` with every NaN or infinity replaced by null: JSON has no such numbers."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
-
-
 def _write_json(destination: str, payload: dict[str, Any]) -> None:
-    text = json.dumps(_finite(payload), indent=None, separators=(",", ":"), allow_nan=False)
+    from drake_tt.output.serialize import dumps
+
+    text = dumps(payload)
     if destination == "-":
         sys.stdout.write(text + "\n")
     else:
@@ -378,19 +368,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
         if args.html and args.json != "-":
             print(f"wrote replay {args.html}")
     if args.json:
-        _write_json(
-            args.json,
-            {
-                "end": run.end,
-                "events": [e.as_dict() for e in run.events],
-                "trajectory": {
-                    "time": run.time.tolist(),
-                    "position": run.position.tolist(),
-                    "velocity": run.velocity.tolist(),
-                    "spin": run.spin.tolist(),
-                },
-            },
-        )
+        from drake_tt.output.serialize import ball_run_json
+
+        _write_json(args.json, ball_run_json(run))
     if args.json != "-":
         print(
             f"simulated {run.time[-1]:.3f} s in {run.wall_time_s * 1e3:.1f} ms "
@@ -406,101 +386,6 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if args.meshcat:
         _serve_until_interrupted(meshcat)
     return 0
-
-
-def _plan_json(plan, verification) -> dict[str, Any]:
-    def listed(a):
-        return None if a is None else np.asarray(a).tolist()
-
-    out: dict[str, Any] = {
-        "status": str(plan.status),
-        "message": plan.message,
-        "solver": plan.options.solver,
-        "formulation": plan.options.formulation,
-        "cost": plan.options.cost,
-        "violated_constraints": plan.violated_constraints,
-        "solver_status": plan.solver_status,
-        "evaluations": plan.evaluations,
-        "hit": None,
-        "landing": None,
-        "solve_time_s": {
-            "ball": plan.solve_time_s,
-            "verify": verification.wall_time_s if verification else None,
-        },
-    }
-    if plan.hit is not None:
-        h = plan.hit
-        out["hit"] = {
-            "time": h.time,
-            "ball_position": listed(h.ball_position),
-            "ball_velocity_before": listed(h.ball_velocity_before),
-            "ball_velocity_after": listed(h.ball_velocity_after),
-            "ball_spin_before": listed(h.ball_spin_before),
-            "ball_spin_after": listed(h.ball_spin_after),
-            "racket_position": listed(h.racket_position),
-            "racket_normal": listed(h.racket_normal),
-            "racket_velocity": listed(h.racket_velocity),
-            "racket_rpy": listed(h.racket_rpy),
-            "racket_elevation_deg": float(np.degrees(h.elevation)),
-            "racket_azimuth_deg": float(np.degrees(h.azimuth)),
-        }
-        out["landing"] = {
-            "target": listed(plan.request.target),
-            "target_time_after_hit": plan.request.flight_time,
-            "planned_position": listed(plan.landing_position),
-            "planned_time_after_hit": plan.landing_time_after_hit,
-            "target_error_m": plan.landing_error_m,
-            "time_error_s": plan.time_error_s,
-            "simulated_position": listed(verification.landing_position) if verification else None,
-            "simulated_time_after_hit": verification.landing_time_after_hit
-            if verification
-            else None,
-            "error_m": verification.error_m if verification else None,
-            "legal": verification.legal if verification else False,
-            "simulation": verification.reason if verification else None,
-        }
-        out["knots"] = {
-            "time": plan.knots.time.tolist(),
-            "phase": plan.knots.phase,
-            "state": plan.knots.state.tolist(),
-        }
-    return out
-
-
-def _arm_json(arm) -> dict[str, Any] | None:
-    if arm is None:
-        return None
-    out = {
-        "status": arm.status.value,
-        "message": arm.message,
-        "joint_names": arm.joint_names,
-        "within_limits": arm.within_limits,
-        "peak_joint_speed_fraction": arm.peak_joint_speed_fraction,
-        "peak_acceleration_fraction": arm.peak_acceleration_fraction,
-        "peak_torque_fraction": arm.peak_torque_fraction,
-        "hit_errors": arm.hit_errors,
-        "time": None,
-        "q": None,
-        "qdot": None,
-    }
-    if arm.time is not None:
-        # Every 10th sample of the plan (~20 ms apart) keeps the file small.
-        out["time"] = arm.time[::10].tolist()
-        out["q"] = arm.q[::10].tolist()
-        out["qdot"] = arm.qdot[::10].tolist()
-    return out
-
-
-def _closed_loop_landing(result) -> dict[str, Any]:
-    return {
-        "simulated_position": (
-            result.landing.position.tolist() if result.landing is not None else None
-        ),
-        "simulated_time_after_hit": result.landing_time_after_hit,
-        "error_m": result.landing_error_m,
-        "legal": result.legal,
-        "simulation": f"closed loop: {result.reason}",
-    }
 
 
 def _check_target(target: np.ndarray, params) -> None:
@@ -533,7 +418,9 @@ def _run_plan(args: argparse.Namespace) -> int:
     plan = plan_ball(request, params, options)
     verification = verify_ball_plan(plan, params) if plan.hit is not None else None
     if args.json:
-        _write_json(args.json, _plan_json(plan, verification))
+        from drake_tt.output.serialize import ball_plan_json
+
+        _write_json(args.json, ball_plan_json(plan, verification))
     if args.html or args.meshcat:
         from drake_tt.output.visualization import write_ball_replay
 
@@ -602,21 +489,9 @@ def _run_plan_with_arm(args, request, params, options) -> int:
     rally = plan_rally(request, params, options, kinematics=ArmKinematics(load_cell(args.cell)))
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
     if args.json:
-        payload = _plan_json(plan, None)
-        # The top level judges the whole plan; the ball program's own verdict stays.
-        payload["ball_status"], payload["ball_message"] = payload["status"], payload["message"]
-        payload["status"], payload["message"] = rally.status.value, rally.message
-        payload["arm"] = _arm_json(arm)
-        payload["solve_time_s"]["arm"] = arm.solve_time_s if arm else None
-        payload["solve_time_s"]["closed_loop"] = rally.timings.get("closed_loop")
-        payload["solve_time_s"].pop("verify", None)
-        if payload["landing"] is not None:
-            if loop is not None:
-                payload["landing"].update(_closed_loop_landing(loop))
-            else:
-                payload["landing"]["simulation"] = rally.message
-        payload["ok"] = rally.ok
-        _write_json(args.json, payload)
+        from drake_tt.output.serialize import rally_json
+
+        _write_json(args.json, rally_json(rally))
     meshcat = None
     if (args.html or args.meshcat) and loop is not None:
         from drake_tt.output.visualization import SceneReplay, start_meshcat

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drake_tt.core.params import TableGeometry  # noqa: E402
+from drake_tt.core.params import RacketParams, TableGeometry  # noqa: E402
 
 
 @dataclass
@@ -23,7 +23,7 @@ class Trace:
     color: str
     racket_position: np.ndarray | None = None
     racket_normal: np.ndarray | None = None
-    racket_radius: float = 0.075
+    racket_radius: float = RacketParams().radius  # m, the one source: drake_tt.core.params
     style: str = "-"  # matplotlib format: "-" a line, "o" knots as dots
     width: float = 1.5
 
