@@ -151,3 +151,55 @@ def test_demo_command_writes_replays_plot_and_table(tmp_path, capsys):
         < rows["backspin"]["closed_loop_elevation_deg"]
     )
     assert all(r["landing_plan_error_m"] < 0.05 for r in rows.values())
+
+
+def test_arm_replans_from_a_moving_state_and_the_closed_loop_plays_it(params, kinematics):
+    """Re-planning mid-stroke: the new stroke starts at the arm's state at t0 (no jump in
+    q, q-dot, q-ddot), meets the hit, and — played in closed loop from t0 with the ball's
+    state there — returns the ball legally."""
+    from drake_tt.control.closed_loop import (
+        build_closed_loop,
+        judge_closed_loop,
+        simulate_closed_loop,
+    )
+    from drake_tt.planning.arm_program import ArmStart, plan_arm
+    from drake_tt.planning.ball_program import plan_ball
+    from drake_tt.sim.simulator import simulate_ball
+
+    request = TOPSPIN.request()
+    ball = plan_ball(request, params)
+    first = plan_arm(ball.hit, kinematics)
+    t0 = 0.3
+    d1, d2 = first.trajectory.MakeDerivative(1), first.trajectory.MakeDerivative(2)
+    q0, v0, a0 = (f.value(t0)[:, 0] for f in (first.trajectory, d1, d2))
+    assert np.linalg.norm(v0) > 0.1  # the arm is moving
+    again = plan_arm(ball.hit, kinematics, start=ArmStart(t0, q0, v0, a0))
+    assert again.status == "solved", again.message
+    traj = again.trajectory
+    assert traj.start_time() == pytest.approx(t0)
+    np.testing.assert_allclose(traj.value(t0)[:, 0], q0, atol=1e-6)
+    np.testing.assert_allclose(traj.MakeDerivative(1).value(t0)[:, 0], v0, atol=1e-5)
+    np.testing.assert_allclose(traj.MakeDerivative(2).value(t0)[:, 0], a0, atol=1e-4)
+    # The ball at t0, from the same physics, and the arm moving: play the new stroke.
+    run = simulate_ball(request.initial_state, params, t0, sample_rate=1000.0)
+    loop = build_closed_loop(again.trajectory, params, kinematics.cell)
+    end = ball.hit.time + ball.landing_time_after_hit + 0.25
+    played = simulate_closed_loop(loop, run.state[-1], end, q0=q0, v0=v0, start_time=t0)
+    result = judge_closed_loop(loop, played, ball, params)
+    assert result.legal, result.reason
+    assert result.landing_error_m < 0.005
+
+
+def test_closed_loop_diagram_has_named_ports(params, kinematics):
+    from drake_tt.control.closed_loop import build_closed_loop
+    from drake_tt.planning.arm_program import plan_arm
+    from drake_tt.planning.ball_program import plan_ball
+
+    ball = plan_ball(TOPSPIN.request(), params)
+    loop = build_closed_loop(plan_arm(ball.hit, kinematics).trajectory, params)
+    names = {loop.diagram.get_output_port(i).get_name()
+             for i in range(loop.diagram.num_output_ports())}  # fmt: skip
+    assert {"ball_state", "racket_state", "arm_state", "arm_command"} <= names
+    n = kinematics.num_joints
+    assert loop.diagram.GetOutputPort("arm_state").size() == 2 * n
+    assert loop.diagram.GetOutputPort("racket_state").size() == 13

@@ -228,3 +228,26 @@ def test_report_formulation_agrees_with_the_shooting_formulation(params, scenari
     assert abs(report.hit.time - shooting.hit.time) < 0.01
     verification = verify_ball_plan(report, params)
     assert verification.legal and verification.error_m < 0.01
+
+
+def test_a_ball_past_its_bounce_is_planned_from_where_it_is(params):
+    """Re-planning late in the ball's flight: from a state 0.1 s after the bounce the plan
+    meets the same hit as from the start (same physics), re-checks and re-simulates."""
+    from drake_tt.sim.simulator import simulate_ball
+
+    request = TOPSPIN.request()
+    full = plan_ball(request, params)
+    run = simulate_ball(request.initial_state, params, 2.0)
+    bounce = run.events_of("table")[0]
+    i = int(np.searchsorted(run.time, bounce.time + 0.1))
+    t0, x0 = run.time[i], run.state[i]
+    late = plan_ball(BallRequest(x0, request.target, request.flight_time, bounced=True), params)
+    assert late.status == SOLVED, late.message
+    assert abs(late.hit.time + t0 - full.hit.time) < 1e-4
+    assert np.linalg.norm(late.hit.racket_position - full.hit.racket_position) < 1e-4
+    assert check_plan(late, params) == []
+    assert verify_ball_plan(late, params).legal
+    # Before the bounce the same flag is refused with the reason.
+    early = plan_ball(BallRequest(request.initial_state, request.target, 0.45, bounced=True),
+                      params)  # fmt: skip
+    assert early.status == FAILED and "past its bounce" in early.message

@@ -300,6 +300,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="regularise racket velocity (default) or the report's ||x_r||^2",
     )
     plan.add_argument(
+        "--after-bounce",
+        action="store_true",
+        help="the ball has already bounced on the robot's half (plan from where it is)",
+    )
+    plan.add_argument(
         "--no-arm",
         action="store_true",
         help="plan the ball only and verify it with a free racket; without this flag the "
@@ -408,7 +413,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     state = _checked_ball_state(args, params)
     _check_target(args.target, params)
     _check_outputs(args)
-    request = BallRequest(state, args.target, args.time)
+    request = BallRequest(state, args.target, args.time, bounced=args.after_bounce)
     cell = load_cell(args.cell)
     options = PlannerOptions.for_cell(
         cell, solver=args.solver, formulation=args.formulation, cost=args.cost

@@ -198,15 +198,18 @@ def simulate_closed_loop(
     q0: np.ndarray | None = None,
     v0: np.ndarray | None = None,
     racket_speed: float | None = None,
+    start_time: float = 0.0,
 ) -> ClosedLoopRun:
-    """Runs ``loop`` from the ball's state and the arm's (default: the reference at t = 0,
-    at rest) until ``end_time`` or the ball's run ends. ``racket_speed`` bounds the blade's
-    speed for the integrator's step (default: the cell's largest racket speed)."""
+    """Runs ``loop`` from the ball's state and the arm's at ``start_time`` (default: the
+    reference's there, at rest) until ``end_time`` or the ball's run ends. ``racket_speed``
+    bounds the blade's speed for the integrator's step (default: the cell's largest racket
+    speed)."""
     started = time.perf_counter()
     kinematics = loop.kinematics
     n = kinematics.num_joints
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
+    context.SetTime(start_time)
     plant = loop.scene.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
     reference = loop.reference.get_output_port().Eval(loop.reference.GetMyContextFromRoot(context))

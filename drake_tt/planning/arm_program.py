@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import BsplineBasis
 from pydrake.multibody.inverse_kinematics import (
     AngleBetweenVectorsConstraint,
     InverseKinematics,
@@ -65,6 +66,7 @@ class ArmOptions:
     home_weight: float = 1e-3  # pull of every control point towards home, 1/rad^2
     torque_samples: int = 200  # samples for the inverse-dynamics torque check
     max_iterations: int = 300
+    min_lead_time: float = 0.05  # s: the shortest time from the arm's start to the hit
 
 
 @dataclass
@@ -159,19 +161,48 @@ def hit_configuration(
     return None
 
 
+@dataclass(frozen=True)
+class ArmStart:
+    """The arm's state when its stroke is (re-)planned: time (s, on the ball's clock) and
+    joint positions, velocities and accelerations (default: at rest at home)."""
+
+    time: float = 0.0
+    q: np.ndarray | None = None
+    qdot: np.ndarray | None = None
+    qddot: np.ndarray | None = None
+
+
 def plan_arm(
     hit: RacketHit,
     kinematics: ArmKinematics | None = None,
     q_start: np.ndarray | None = None,
     options: ArmOptions | None = None,
+    start: ArmStart | None = None,
 ) -> ArmPlan:
-    """Plans the stroke for ``hit`` (from the ball program), starting at rest at
-    ``q_start`` at t = 0 and ending at rest at home ``recovery_time`` after the hit."""
+    """Plans the stroke for ``hit`` (from the ball program) from the arm's ``start`` state
+    (default: at rest at ``q_start``, or home, at t = 0) — a moving arm too, so a stroke can
+    be re-planned mid-motion without a jump in q, q̇ or q̈ — ending at rest at home
+    ``recovery_time`` after the hit. The trajectory runs on the ball's clock (from
+    ``start.time``)."""
     options = options or ArmOptions()
     kinematics = kinematics or ArmKinematics()
     home, n = kinematics.home, kinematics.num_joints
-    q_start = home if q_start is None else np.asarray(q_start, dtype=float)
+    start = start or ArmStart(q=q_start)
+    t0 = float(start.time)
+    q_start = home if start.q is None else np.asarray(start.q, dtype=float)
+    v_start = np.zeros(n) if start.qdot is None else np.asarray(start.qdot, dtype=float)
+    a_start = np.zeros(n) if start.qddot is None else np.asarray(start.qddot, dtype=float)
     started = time.perf_counter()
+    if hit.time - t0 < options.min_lead_time:
+        return ArmPlan(
+            status=FAILED,
+            message=(
+                f"the hit at t = {hit.time:.3f} s is {hit.time - t0:.3f} s after the arm's start; "
+                f"a stroke needs at least {options.min_lead_time:.2f} s"
+            ),
+            hit_time=hit.time,
+            solve_time_s=time.perf_counter() - started,
+        )
     plant = kinematics.plant
     q_hit = hit_configuration(kinematics, hit, home)
     if q_hit is None:
@@ -185,8 +216,8 @@ def plan_arm(
             hit_time=hit.time,
             solve_time_s=time.perf_counter() - started,
         )
-    duration = hit.time + options.recovery_time
-    s_hit = hit.time / duration
+    duration = hit.time - t0 + options.recovery_time
+    s_hit = (hit.time - t0) / duration
     trajopt = KinematicTrajectoryOptimization(
         n, options.control_points, options.spline_order, duration
     )
@@ -196,8 +227,12 @@ def plan_arm(
     trajopt.AddVelocityBounds(-kinematics.velocity_limit, kinematics.velocity_limit)
     trajopt.AddAccelerationBounds(-kinematics.acceleration_limit, kinematics.acceleration_limit)
     zero = np.zeros(n)
+    # The path r(s), s in [0, 1], is q at t = t0 + s T: dq/dt = r'/T, d2q/dt2 = r''/T^2.
     trajopt.AddPathPositionConstraint(q_start, q_start, 0.0)
-    trajopt.AddPathVelocityConstraint(zero, zero, 0.0)
+    trajopt.AddPathVelocityConstraint(v_start * duration, v_start * duration, 0.0)
+    if start.qddot is not None:
+        a_path = a_start * duration**2
+        trajopt.AddPathAccelerationConstraint(a_path, a_path, 0.0)
     trajopt.AddPathPositionConstraint(home, home, 1.0)
     trajopt.AddPathVelocityConstraint(zero, zero, 1.0)
     trajopt.AddPathAccelerationConstraint(zero, zero, 1.0)
@@ -258,7 +293,7 @@ def plan_arm(
     settings.SetOption(solver.id(), "Major optimality tolerance", 1e-5)
     result = solver.Solve(prog, None, settings)
     solve_time = time.perf_counter() - started
-    trajectory = trajopt.ReconstructTrajectory(result)
+    trajectory = _shifted(trajopt.ReconstructTrajectory(result), t0)
     plan = ArmPlan(
         status=ArmStatus.SOLVED,
         message="",
@@ -290,6 +325,15 @@ def plan_arm(
         message += f" [{plan.solver_status}]"
     plan.message = message
     return plan
+
+
+def _shifted(trajectory: BsplineTrajectory, t0: float) -> BsplineTrajectory:
+    """The same B-spline on the ball's clock: starting at t0 instead of 0."""
+    if t0 == 0.0:
+        return trajectory
+    basis = trajectory.basis()
+    knots = [k + t0 for k in basis.knots()]
+    return BsplineTrajectory(BsplineBasis(basis.order(), knots), trajectory.control_points())
 
 
 def hit_tolerances(options: ArmOptions) -> HitTolerances:
@@ -336,7 +380,7 @@ def check_arm_plan(
         problems.append(f"hit: normal {np.degrees(e['normal_rad']):.2f} deg off")
     if e["velocity_m_s"] > 2 * options.velocity_tolerance * np.sqrt(3):
         problems.append(f"hit: racket velocity {e['velocity_m_s']:.4f} m/s off")
-    if np.max(np.abs(traj.value(0.0)[:, 0] - q_start)) > 1e-6:
+    if np.max(np.abs(traj.value(traj.start_time())[:, 0] - q_start)) > 1e-6:
         problems.append("start: not at the start configuration")
     if np.max(np.abs(traj.value(traj.end_time())[:, 0] - kinematics.home)) > 1e-6:
         problems.append("end: not at home")

@@ -101,7 +101,7 @@ def _plan_ball(
     options = options or PlannerOptions()
     started = time.perf_counter()
     try:
-        incoming = predict_incoming(request.initial_state, params)
+        incoming = predict_incoming(request.initial_state, params, bounced=request.bounced)
     except InfeasibleRequest as err:
         return BallPlan(
             status=FAILED,
@@ -113,6 +113,14 @@ def _plan_ball(
     if options.formulation == "report":
         from drake_tt.planning.report_program import solve_report_program
 
+        if request.bounced:
+            return BallPlan(
+                status=FAILED,
+                message="the report formulation plans from before the bounce; use shooting",
+                request=request,
+                options=options,
+                solve_time_s=time.perf_counter() - started,
+            )
         return solve_report_program(request, params, options, incoming, warm_start, started)
     unreachable = out_of_reach(incoming, params, options)
     if unreachable:

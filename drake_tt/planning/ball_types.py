@@ -65,6 +65,9 @@ class BallRequest:
     initial_state: np.ndarray  # [p, v, ω] in W (m, m/s, rad/s)
     target: np.ndarray  # (x, y) on the opponent's half, m
     flight_time: float  # s from the hit to the landing
+    # True when the ball has already bounced on the robot's half (a re-plan late in the
+    # ball's flight): the program then starts from the bounce's far side.
+    bounced: bool = False
 
     def __post_init__(self) -> None:
         state = np.asarray(self.initial_state, dtype=float)

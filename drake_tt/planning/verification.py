@@ -46,15 +46,19 @@ def check_plan(plan: BallPlan, params: Params, tolerance: float = 1e-6) -> list[
             )
     _, incoming = phases["incoming"]
     bounce = incoming[-1]
-    if abs(bounce[2] - r) > tolerance:
-        problems.append(
-            f"incoming knot {len(incoming) - 1}: table guard z - r = {bounce[2] - r:.3g}"
-        )
-    if not (is_over_table(bounce[0:3], geometry) and bounce[0] < 0):
-        problems.append(f"incoming knot {len(incoming) - 1}: bounce not on the robot's half")
     _, approach = phases["approach"]
-    v, w = physics.table_bounce(bounce[3:6], bounce[6:9], params)
-    close(approach[0], np.concatenate([bounce[0:3], v, w]), "approach knot 0: table reset map")
+    if plan.request.bounced:
+        # Planned from past the bounce: the approach starts at the request's state.
+        close(approach[0], plan.request.initial_state, "approach knot 0: the request's state")
+    else:
+        if abs(bounce[2] - r) > tolerance:
+            problems.append(
+                f"incoming knot {len(incoming) - 1}: table guard z - r = {bounce[2] - r:.3g}"
+            )
+        if not (is_over_table(bounce[0:3], geometry) and bounce[0] < 0):
+            problems.append(f"incoming knot {len(incoming) - 1}: bounce not on the robot's half")
+        v, w = physics.table_bounce(bounce[3:6], bounce[6:9], params)
+        close(approach[0], np.concatenate([bounce[0:3], v, w]), "approach knot 0: table reset map")
     ball = approach[-1]
     close(
         ball,

@@ -38,6 +38,7 @@ class IncomingBall:
     before_state: np.ndarray
     after_time: np.ndarray
     after_state: np.ndarray
+    bounced: bool = False  # the request's state was already past the bounce (bounce_time 0)
 
 
 def _crossing(
@@ -59,6 +60,44 @@ def _crossing(
     return s, flight.rk4_step(x, s, params, sensitivities=False)
 
 
+def _after_flight(x, params, step, horizon, lowest_height):
+    """Samples of the flight from x until it drops below ``lowest_height``, passes
+    x = -2.6 m (behind the arm's base) or ``horizon`` seconds have passed."""
+    times, states, z, t = [0.0], [x.copy()], x, 0.0
+    while t < horizon and z[2] > lowest_height and z[0] > -2.6:
+        z = np.array(flight.rk4_step_fast(z, step, params))
+        t += step
+        times.append(t)
+        states.append(z.copy())
+    return np.array(times), np.array(states)
+
+
+def _after_bounce(x, params, step, horizon_after, lowest_height) -> IncomingBall:
+    r = params.ball.radius
+    if x[3] >= 0.0:
+        raise InfeasibleRequest(
+            f"the ball moves away from the robot (velocity x = {x[3]:+.2f} m/s); "
+            "an incoming ball has velocity x < 0"
+        )
+    if x[0] >= 0.0 or x[2] < r:
+        raise InfeasibleRequest(
+            f"a ball past its bounce is over the robot's half above the table (x < 0, "
+            f"z >= {r} m); this one is at ({x[0]:+.3f}, {x[1]:+.3f}, {x[2]:+.3f}) m"
+        )
+    after_time, after_state = _after_flight(x, params, step, horizon_after, lowest_height)
+    return IncomingBall(
+        initial_state=x.copy(),
+        bounce_time=0.0,
+        state_before_bounce=x.copy(),
+        state_after_bounce=x.copy(),
+        before_time=np.array([0.0]),
+        before_state=x[None, :].copy(),
+        after_time=after_time,
+        after_state=after_state,
+        bounced=True,
+    )
+
+
 def predict_incoming(
     initial_state: np.ndarray,
     params: Params,
@@ -66,11 +105,17 @@ def predict_incoming(
     horizon: float = 3.0,
     horizon_after: float = 1.0,
     lowest_height: float = -0.3,
+    bounced: bool = False,
 ) -> IncomingBall:
     """Predicts the incoming ball; raises :class:`InfeasibleRequest` when it does not
-    cross the net and bounce once on the robot's half (x < 0) of the table."""
+    cross the net and bounce once on the robot's half (x < 0) of the table.
+
+    ``bounced``: the state is already past that bounce (the ball over the robot's half,
+    moving towards the robot); the prediction then starts there, with bounce time 0."""
     x = np.asarray(initial_state, dtype=float)
     geometry, r = params.geometry, params.ball.radius
+    if bounced:
+        return _after_bounce(x, params, step, horizon_after, lowest_height)
     if x[3] >= 0.0:
         raise InfeasibleRequest(
             f"the ball moves away from the robot (velocity x = {x[3]:+.2f} m/s); "
