@@ -22,7 +22,7 @@ from pydrake.systems.primitives import LogVectorOutput, Saturation, TrajectorySo
 from drake_tt.core.params import Params
 from drake_tt.planning.arm_program import ArmPlan
 from drake_tt.planning.ball_program import BallPlan
-from drake_tt.planning.verification import LEGAL_RETURN, landing_after_hit
+from drake_tt.planning.verification import landing_after_hit
 from drake_tt.robot.cell import RobotCell
 from drake_tt.robot.scene import ArmKinematics, Scene, add_scene, make_arm_plant
 from drake_tt.sim.simulator import (
@@ -237,7 +237,8 @@ def judge_closed_loop(
     errors, the racket's actual state at the hit against the planned one."""
     kinematics = loop.kinematics
     n = kinematics.num_joints
-    hit, landing, reason = landing_after_hit(run.ball, params)
+    hit, landing, verdict = landing_after_hit(run.ball, params)
+    reason = verdict.reason
     racket_at_hit = racket_error = velocity_error = None
     if hit is not None:
         racket_at_hit = _racket_at(kinematics, run.arm_time, run.arm_state, hit.time)
@@ -252,7 +253,7 @@ def judge_closed_loop(
             np.linalg.norm(landing.position[0:2] - ball_plan.landing_position[0:2])
         )
     return ClosedLoopResult(
-        legal=reason == LEGAL_RETURN,
+        legal=verdict.legal,
         reason=reason,
         hit=hit,
         landing=landing,

@@ -216,6 +216,44 @@ TAU, ELEVATION, AZIMUTH, VR0, T_NET, T_FLIGHT = 0, 1, 2, 3, 6, 7
 DECISION_SIZE = 8
 
 
+@dataclass(frozen=True)
+class Decision:
+    """Named views of the shooting program's decision vector z (:data:`DECISION_SIZE`):
+    hit time after the bounce τ (s), face elevation and azimuth (rad), racket velocity
+    (3, m/s), time from the hit to the net plane and to the landing (s). The index
+    constants above name the same entries for Jacobian columns."""
+
+    z: np.ndarray
+
+    @staticmethod
+    def pack(tau, elevation, azimuth, racket_velocity, t_net, t_flight) -> np.ndarray:
+        return np.array([tau, elevation, azimuth, *racket_velocity, t_net, t_flight], dtype=float)
+
+    @property
+    def tau(self) -> float:
+        return float(self.z[TAU])
+
+    @property
+    def elevation(self) -> float:
+        return float(self.z[ELEVATION])
+
+    @property
+    def azimuth(self) -> float:
+        return float(self.z[AZIMUTH])
+
+    @property
+    def racket_velocity(self) -> np.ndarray:
+        return np.array(self.z[VR0:T_NET], dtype=float)
+
+    @property
+    def t_net(self) -> float:
+        return float(self.z[T_NET])
+
+    @property
+    def t_flight(self) -> float:
+        return float(self.z[T_FLIGHT])
+
+
 def net_side_heights_of(state, reach: float, params: Params) -> np.ndarray:
     """Heights of the ball centre at x = -reach and x = +reach, extrapolated from its
     state at the net plane (x = 0) along its path: z(x) = z0 + z' x + z'' x^2 / 2 with

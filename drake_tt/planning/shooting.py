@@ -23,6 +23,7 @@ from drake_tt.planning.ball_types import (
     VR0,
     BallPlan,
     BallRequest,
+    Decision,
     KnotTrajectory,
     PlannerOptions,
     RacketHit,
@@ -399,7 +400,7 @@ class ShootingProgram:
         speed = (v_out @ n + e * (v_in @ n)) / (1 + e)
         v_r = np.clip(speed * n, -0.9 * o.max_racket_speed, 0.9 * o.max_racket_speed)
         t_net = float(np.clip(-p_h[0] / max(v_out[0], 0.5), 0.05, T - 0.05))
-        z = np.array([tau, elevation, azimuth, *v_r, t_net, T])
+        z = Decision.pack(tau, elevation, azimuth, v_r, t_net, T)
         return np.clip(z, self.lower, self.upper)
 
 
@@ -427,8 +428,9 @@ def shooting_plan(
     request, options, params = program.request, program.options, program.params
     roll = program.rollout(z)
     inc = program.incoming
-    n = face_normal(z[ELEVATION], z[AZIMUTH])
-    hit_time = inc.bounce_time + z[TAU]
+    d = Decision(z)
+    n = face_normal(d.elevation, d.azimuth)
+    hit_time = inc.bounce_time + d.tau
     hit = RacketHit(
         time=float(hit_time),
         ball_position=roll.hit[0:3].copy(),
@@ -438,21 +440,21 @@ def shooting_plan(
         ball_spin_after=roll.after[6:9].copy(),
         racket_position=roll.hit[0:3] - params.ball.radius * n,
         racket_normal=n,
-        racket_velocity=z[VR0:T_NET].copy(),
-        elevation=float(z[ELEVATION]),
-        azimuth=float(z[AZIMUTH]),
+        racket_velocity=d.racket_velocity,
+        elevation=d.elevation,
+        azimuth=d.azimuth,
     )
     o = options
     times = [inc.before_time]
     states = [inc.before_state]
     phases = ["incoming"] * len(inc.before_time)
     for label, t0, step, steps, knots in [
-        ("approach", inc.bounce_time, z[TAU] / o.hit_steps, o.hit_steps, roll.hit_states),
-        ("return", hit_time, z[T_NET] / o.net_steps, o.net_steps, roll.return_states),
+        ("approach", inc.bounce_time, d.tau / o.hit_steps, o.hit_steps, roll.hit_states),
+        ("return", hit_time, d.t_net / o.net_steps, o.net_steps, roll.return_states),
         (
             "descent",
-            hit_time + z[T_NET],
-            (z[T_FLIGHT] - z[T_NET]) / o.landing_steps,
+            hit_time + d.t_net,
+            (d.t_flight - d.t_net) / o.landing_steps,
             o.landing_steps,
             roll.descent_states,
         ),
@@ -467,7 +469,7 @@ def shooting_plan(
         hit,
         knots,
         roll.descent_states[-1],
-        float(z[T_FLIGHT]),
+        d.t_flight,
         violated,
         program.evaluations,
         solver_status,

@@ -3,6 +3,7 @@ physics, and re-simulated with the ball ``LeafSystem`` and a racket placed as pl
 
 from __future__ import annotations
 
+import enum
 import time
 from dataclasses import dataclass
 
@@ -124,34 +125,60 @@ class BallVerification:
     wall_time_s: float
 
 
+class ReturnOutcome(str, enum.Enum):
+    """What became of a simulated return."""
+
+    LEGAL = "legal"  # crossed the net and landed on the opponent's half
+    NO_HIT = "no_hit"  # the racket never touched the ball
+    NOT_LANDED = "not_landed"  # the run ended before the return landed
+    NET = "net"  # the return hit the net
+    MISSED_TABLE = "missed_table"  # its first contact was not the table
+    WRONG_HALF = "wrong_half"  # it landed, but not on the opponent's half
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class ReturnVerdict:
+    outcome: ReturnOutcome
+    reason: str  # in words, for people
+
+    @property
+    def legal(self) -> bool:
+        return self.outcome == ReturnOutcome.LEGAL
+
+
 LEGAL_RETURN = "legal return"
 
 
 def landing_after_hit(
     run: BallRun, params: Params
-) -> tuple[ContactEvent | None, ContactEvent | None, str]:
-    """(racket event, first table event after it, reason) of a simulated rally."""
+) -> tuple[ContactEvent | None, ContactEvent | None, ReturnVerdict]:
+    """(racket event, first table event after it, verdict) of a simulated rally."""
     geometry = params.geometry
     hits = run.events_of("racket")
     if not hits:
-        return None, None, f"the racket never touched the ball (the run ended by {run.end})"
+        reason = f"the racket never touched the ball (the run ended by {run.end})"
+        return None, None, ReturnVerdict(ReturnOutcome.NO_HIT, reason)
     hit = hits[0]
     later = [e for e in run.events if e.time > hit.time]
     if not later:
-        return hit, None, "the return had not landed when the run ended"
+        reason = "the return had not landed when the run ended"
+        return hit, None, ReturnVerdict(ReturnOutcome.NOT_LANDED, reason)
     first = later[0]
     if first.kind == "net":
-        return hit, None, "the return hit the net"
+        return hit, None, ReturnVerdict(ReturnOutcome.NET, "the return hit the net")
     if first.kind != "table":
-        return hit, None, f"the return missed the table (first contact: {first.kind})"
+        reason = f"the return missed the table (first contact: {first.kind})"
+        return hit, None, ReturnVerdict(ReturnOutcome.MISSED_TABLE, reason)
     if first.position[0] <= 0 or not is_over_table(first.position, geometry):
-        return (
-            hit,
-            first,
+        reason = (
             f"the return landed at {first.position[0:2].round(3).tolist()}, "
-            "not on the opponent's half",
+            "not on the opponent's half"
         )
-    return hit, first, LEGAL_RETURN
+        return hit, first, ReturnVerdict(ReturnOutcome.WRONG_HALF, reason)
+    return hit, first, ReturnVerdict(ReturnOutcome.LEGAL, LEGAL_RETURN)
 
 
 def free_racket(hit: RacketHit) -> RacketState:
@@ -172,8 +199,8 @@ def verify_ball_plan(plan: BallPlan, params: Params) -> BallVerification:
     racket = free_racket(hit)
     duration = hit.time + plan.landing_time_after_hit + 0.2
     run = simulate_ball(plan.request.initial_state, params, duration, racket=racket)
-    event, landing, reason = landing_after_hit(run, params)
-    legal = reason == LEGAL_RETURN
+    event, landing, verdict = landing_after_hit(run, params)
+    legal, reason = verdict.legal, verdict.reason
     wall = time.perf_counter() - started
     if landing is None or event is None:
         return BallVerification(False, reason, None, None, None, event, run, wall)
