@@ -68,3 +68,18 @@ def test_single_state_fast_paths_equal_the_batched_step(params):
         np.testing.assert_allclose(fast[1], dx, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(fast[2], dh, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(flight.rk4_step_fast(x, h, params), x_next, rtol=1e-14)
+
+
+def test_compiled_kernels_equal_the_numpy_reference(params):
+    """The numba kernels the planners use against the numpy/float reference."""
+    rng = np.random.default_rng(11)
+    for x in random_states(rng, 8):
+        h = rng.uniform(0.001, 0.05)
+        np.testing.assert_allclose(
+            flight.rk4_step_fast(x, h, params), flight.rk4_step_reference(x, h, params),
+            rtol=1e-13, atol=1e-13,
+        )  # fmt: skip
+        fast = flight.rollout_knots(x, h, 4, params)
+        reference = flight.rollout_knots_reference(x, h, 4, params)
+        for a, b in zip(fast, reference, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11)

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from drake_tt.core import flight_kernels as kernels
 from drake_tt.core.params import Params
 
 
@@ -59,8 +60,17 @@ def _derivative_list(x, k_d: float, k_m: float, g: float) -> list[float]:
     ]  # fmt: skip
 
 
-def rk4_step_fast(x, h: float, params: Params) -> list[float]:
-    """One RK4 step of a single state in plain Python floats (no numpy overhead)."""
+def _constants(params: Params) -> tuple[float, float, float]:
+    return params.ball.drag_coefficient, params.ball.magnus_coefficient, params.gravity
+
+
+def rk4_step_fast(x, h: float, params: Params) -> np.ndarray:
+    """One RK4 step of a single state (9,), compiled (:mod:`flight_kernels`)."""
+    return kernels.rk4_step(np.asarray(x, dtype=float), float(h), *_constants(params))
+
+
+def rk4_step_reference(x, h: float, params: Params) -> list[float]:
+    """One RK4 step of a single state in plain Python floats (the reference)."""
     k_d, k_m, g = params.ball.drag_coefficient, params.ball.magnus_coefficient, params.gravity
     x = [float(e) for e in x]
     k1 = _derivative_list(x, k_d, k_m, g)
@@ -173,28 +183,27 @@ def rk4_step_single(x, h: float, params: Params):
 
 
 def rollout(x0: np.ndarray, step: float, steps: int, params: Params):
-    """``steps`` RK4 steps of length ``step`` from x0 (9,).
+    """``steps`` RK4 steps of length ``step`` from x0 (9,), compiled.
 
     Returns (states (steps + 1, 9), ∂x_end/∂x0 (9, 9), ∂x_end/∂step (9,)).
     """
-    states = np.empty((steps + 1, 9))
-    states[0] = x0
-    Phi = np.eye(9)
-    d_step = np.zeros(9)
-    x = np.asarray(x0, dtype=float)
-    for k in range(steps):
-        x, dx, dh = rk4_step_single(x, step, params)
-        d_step = dx @ d_step + dh
-        Phi = dx @ Phi
-        states[k + 1] = x
-    return states, Phi, d_step
+    states, phis, d_steps = rollout_knots(x0, step, steps, params)
+    return states, phis[-1], d_steps[-1]
 
 
 def rollout_knots(x0: np.ndarray, step: float, steps: int, params: Params):
-    """Like :func:`rollout`, with the sensitivities at every knot.
+    """Like :func:`rollout`, with the sensitivities at every knot, compiled.
 
-    Returns (states (steps + 1, 9), [∂x_k/∂x0], [∂x_k/∂step]) for k = 0..steps.
+    Returns (states (steps + 1, 9), ∂x_k/∂x0 (steps + 1, 9, 9), ∂x_k/∂step (steps + 1, 9))
+    for k = 0..steps.
     """
+    return kernels.rollout_knots(
+        np.asarray(x0, dtype=float), float(step), int(steps), *_constants(params)
+    )
+
+
+def rollout_knots_reference(x0: np.ndarray, step: float, steps: int, params: Params):
+    """:func:`rollout_knots` in numpy (the reference the compiled kernel is tested against)."""
     states = np.empty((steps + 1, 9))
     states[0] = x0
     Phis, d_steps = [np.eye(9)], [np.zeros(9)]
@@ -204,4 +213,4 @@ def rollout_knots(x0: np.ndarray, step: float, steps: int, params: Params):
         d_steps.append(dx @ d_steps[-1] + dh)
         Phis.append(dx @ Phis[-1])
         states[k + 1] = x
-    return states, Phis, d_steps
+    return states, np.array(Phis), np.array(d_steps)

@@ -27,10 +27,11 @@ towards the world origin, is available as ``cost="report"`` for comparison).
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from drake_tt.core.params import Params
 from drake_tt.planning.ball_types import (  # noqa: F401 (re-exported: the public API)
@@ -88,8 +89,14 @@ def plan_ball(
     The solve runs with numpy's BLAS on one thread: its matrices are small, and on a
     2-core machine BLAS threads competing with the solver made the report formulation
     6-8x slower (measured)."""
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _blas_controller().limit(limits=1, user_api="blas"):
         return _plan_ball(request, params, options, warm_start)
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    """Inspects the loaded libraries once (threadpool_limits would on every call, ~0.6 ms)."""
+    return ThreadpoolController()
 
 
 def _plan_ball(

@@ -55,7 +55,7 @@ class _Rollout:
 def _phase(x0, J0, step, d_step_dz, steps, params):
     """Rolls a phase out and carries the Jacobians to every knot."""
     states, Phis, d_steps = flight.rollout_knots(x0, step, steps, params)
-    J = [Phi @ J0 + np.outer(d, d_step_dz) for Phi, d in zip(Phis, d_steps, strict=True)]
+    J = Phis @ J0 + d_steps[:, :, None] * np.asarray(d_step_dz)[None, None, :]
     return states, J
 
 

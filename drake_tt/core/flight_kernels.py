@@ -1,0 +1,132 @@
+"""Compiled (numba) kernels of the flight model's RK4 steps and their sensitivities: the
+hot loop of the ball program. :mod:`drake_tt.core.flight` calls them; its numpy functions
+stay the reference the tests hold these to (values and derivatives to ~1e-12).
+
+Compiled once per machine and cached on disk next to this file (``cache=True``).
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _mm(a, b):
+    """a @ b for small matrices (numba's @ needs SciPy's BLAS; these are 9 x 9)."""
+    n, m, p = a.shape[0], a.shape[1], b.shape[1]
+    out = np.zeros((n, p))
+    for i in range(n):
+        for k in range(m):
+            aik = a[i, k]
+            if aik != 0.0:
+                for j in range(p):
+                    out[i, j] += aik * b[k, j]
+    return out
+
+
+@njit(cache=True)
+def _mv(a, v):
+    n, m = a.shape
+    out = np.zeros(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(m):
+            s += a[i, k] * v[k]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def derivative(x, k_d, k_m, g, out):
+    vx, vy, vz, wx, wy, wz = x[3], x[4], x[5], x[6], x[7], x[8]
+    drag = k_d * math.sqrt(vx * vx + vy * vy + vz * vz)
+    out[0], out[1], out[2] = vx, vy, vz
+    out[3] = -drag * vx + k_m * (wy * vz - wz * vy)
+    out[4] = -drag * vy + k_m * (wz * vx - wx * vz)
+    out[5] = -drag * vz + k_m * (wx * vy - wy * vx) - g
+    out[6] = out[7] = out[8] = 0.0
+
+
+@njit(cache=True)
+def jacobian(x, k_d, k_m, J):
+    vx, vy, vz, wx, wy, wz = x[3], x[4], x[5], x[6], x[7], x[8]
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    inv = 1.0 / max(speed, 1e-12)
+    d = -k_d
+    J[:, :] = 0.0
+    J[0, 3] = J[1, 4] = J[2, 5] = 1.0
+    J[3, 3] = d * (speed + vx * vx * inv)
+    J[3, 4] = d * vx * vy * inv - k_m * wz
+    J[3, 5] = d * vx * vz * inv + k_m * wy
+    J[4, 3] = d * vy * vx * inv + k_m * wz
+    J[4, 4] = d * (speed + vy * vy * inv)
+    J[4, 5] = d * vy * vz * inv - k_m * wx
+    J[5, 3] = d * vz * vx * inv - k_m * wy
+    J[5, 4] = d * vz * vy * inv + k_m * wx
+    J[5, 5] = d * (speed + vz * vz * inv)
+    J[3, 7] = k_m * vz
+    J[3, 8] = -k_m * vy
+    J[4, 6] = -k_m * vz
+    J[4, 8] = k_m * vx
+    J[5, 6] = k_m * vy
+    J[5, 7] = -k_m * vx
+
+
+@njit(cache=True)
+def rk4_step(x, h, k_d, k_m, g):
+    """One RK4 step: the next state only."""
+    k1, k2, k3, k4 = np.empty(9), np.empty(9), np.empty(9), np.empty(9)
+    derivative(x, k_d, k_m, g, k1)
+    derivative(x + 0.5 * h * k1, k_d, k_m, g, k2)
+    derivative(x + 0.5 * h * k2, k_d, k_m, g, k3)
+    derivative(x + h * k3, k_d, k_m, g, k4)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@njit(cache=True)
+def rk4_step_sensitivities(x, h, k_d, k_m, g):
+    """One RK4 step with ∂x_next/∂x (9, 9) and ∂x_next/∂h (9,)."""
+    k1, k2, k3, k4 = np.empty(9), np.empty(9), np.empty(9), np.empty(9)
+    J1, J2, J3, J4 = np.empty((9, 9)), np.empty((9, 9)), np.empty((9, 9)), np.empty((9, 9))
+    derivative(x, k_d, k_m, g, k1)
+    x2 = x + 0.5 * h * k1
+    derivative(x2, k_d, k_m, g, k2)
+    x3 = x + 0.5 * h * k2
+    derivative(x3, k_d, k_m, g, k3)
+    x4 = x + h * k3
+    derivative(x4, k_d, k_m, g, k4)
+    jacobian(x, k_d, k_m, J1)
+    jacobian(x2, k_d, k_m, J2)
+    jacobian(x3, k_d, k_m, J3)
+    jacobian(x4, k_d, k_m, J4)
+    eye = np.eye(9)
+    dk2 = _mm(J2, eye + 0.5 * h * J1)
+    dk3 = _mm(J3, eye + 0.5 * h * dk2)
+    dk4 = _mm(J4, eye + h * dk3)
+    dx = eye + h / 6.0 * (J1 + 2.0 * dk2 + 2.0 * dk3 + dk4)
+    dk2_h = _mv(J2, 0.5 * k1)
+    dk3_h = _mv(J3, 0.5 * k2 + 0.5 * h * dk2_h)
+    dk4_h = _mv(J4, k3 + h * dk3_h)
+    increment = (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+    dh = increment + h / 6.0 * (2.0 * dk2_h + 2.0 * dk3_h + dk4_h)
+    return x + h * increment, dx, dh
+
+
+@njit(cache=True)
+def rollout_knots(x0, step, steps, k_d, k_m, g):
+    """``steps`` RK4 steps: states (steps + 1, 9), ∂x_k/∂x0 (steps + 1, 9, 9) and
+    ∂x_k/∂step (steps + 1, 9) at every knot k."""
+    states = np.empty((steps + 1, 9))
+    phis = np.empty((steps + 1, 9, 9))
+    d_steps = np.empty((steps + 1, 9))
+    states[0] = x0
+    phis[0] = np.eye(9)
+    d_steps[0] = 0.0
+    x = x0.copy()
+    for k in range(steps):
+        x, dx, dh = rk4_step_sensitivities(x, step, k_d, k_m, g)
+        states[k + 1] = x
+        phis[k + 1] = _mm(dx, phis[k])
+        d_steps[k + 1] = _mv(dx, d_steps[k]) + dh
+    return states, phis, d_steps
