@@ -52,30 +52,29 @@ def _vector(length: int, max_norm: float | None = None, quantity: str = "", unit
     return parse
 
 
-def _positive(upper: float):
+def _number(upper: float, zero_allowed: bool = False):
+    """A finite number in (0, upper], or [0, upper] with ``zero_allowed``."""
+
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not (math.isfinite(value) and 0.0 < value <= upper):
-            raise argparse.ArgumentTypeError(f"must be in (0, {upper}], got {text}")
+        low_ok = value >= 0.0 if zero_allowed else value > 0.0
+        if not (math.isfinite(value) and low_ok and value <= upper):
+            bracket = "[" if zero_allowed else "("
+            raise argparse.ArgumentTypeError(f"must be in {bracket}0, {upper}], got {text}")
         return value
 
     return parse
+
+
+def _positive(upper: float):
+    return _number(upper)
 
 
 def _non_negative(upper: float):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not (math.isfinite(value) and 0.0 <= value <= upper):
-            raise argparse.ArgumentTypeError(f"must be in [0, {upper}], got {text}")
-        return value
-
-    return parse
+    return _number(upper, zero_allowed=True)
 
 
 # A value such as "-4,0,3" would be taken for an option; glue it to its flag instead.
