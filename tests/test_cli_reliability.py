@@ -95,10 +95,11 @@ def test_bad_paths_fail_before_any_work(folder, command, extra, flag):
             "--racket-velocity",
         ),
         (["--racket-time", "0.3"], "--racket-time"),
+        (["--position", "1e300,0,0.3"], "--position"),  # found by the property test
     ],
 )
 def test_unresolvable_speeds_and_sizes_are_refused(extra, flag):
-    base = ["simulate", "--position", "1.2,0.1,0.3"]
+    base = ["simulate"] + ([] if "--position" in extra else ["--position", "1.2,0.1,0.3"])
     if "--velocity" not in extra:
         base += ["--velocity", "-4.5,0,1.5"]
     started = time.perf_counter()
@@ -274,12 +275,13 @@ def _paths(data, folder, index):
     return args
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a warning is output the user sees
 def test_random_input_never_breaks_the_command(folder, capsys):
     tried = {"simulate": 0, "plan": 0, "exit": {0: 0, 1: 0, 2: 0}}
     slowest = [0.0]
 
     @settings(
-        max_examples=150,
+        max_examples=int(os.environ.get("DRAKE_TT_CLI_EXAMPLES", "150")),
         deadline=None,
         derandomize=True,
         suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],

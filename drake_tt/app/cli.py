@@ -77,6 +77,10 @@ def _non_negative(upper: float):
     return _number(upper, zero_allowed=True)
 
 
+# Positions farther than this from the table's centre are not a table-tennis scene (and
+# would overflow the distance computations near 1e154 m).
+MAX_DISTANCE = 100.0  # m
+
 # A value such as "-4,0,3" would be taken for an option; glue it to its flag instead.
 _NEGATIVE_VALUE = re.compile(r"^-[\d.]")
 
@@ -184,7 +188,11 @@ def _add_ball_state(parser: argparse.ArgumentParser) -> None:
     from drake_tt.sim.simulator import MAX_BALL_SPEED, MAX_SPIN
 
     parser.add_argument(
-        "--position", required=True, type=_vector(3), metavar="X,Y,Z", help="ball centre, m"
+        "--position",
+        required=True,
+        type=_vector(3, MAX_DISTANCE, "distance from the table's centre", "m"),
+        metavar="X,Y,Z",
+        help=f"ball centre, m (within {MAX_DISTANCE:g} m of the table's centre)",
     )
     parser.add_argument(
         "--velocity",
@@ -233,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument(
         "--racket-position",
-        type=_vector(3),
+        type=_vector(3, MAX_DISTANCE, "distance from the table's centre", "m"),
         metavar="X,Y,Z",
         help="blade centre at --racket-time (default t = 0); the racket moves at --racket-velocity",
     )
@@ -349,11 +357,12 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if args.racket_position is not None or args.racket_normal is not None:
         if args.racket_position is None or args.racket_normal is None:
             raise UsageError("--racket-position and --racket-normal go together")
-        if np.linalg.norm(args.racket_normal) < 1e-9:
+        size = math.hypot(*args.racket_normal)
+        if size < 1e-9:
             raise UsageError("--racket-normal must not be the zero vector")
         racket = RacketState(
             position=args.racket_position - args.racket_time * args.racket_velocity,
-            rotation=frame_from_normal(args.racket_normal),
+            rotation=frame_from_normal(args.racket_normal / size),
             velocity=args.racket_velocity,
         )
     elif args.racket_time != 0.0:
