@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import resource
 import statistics
+import subprocess
 import sys
 import time
 import tracemalloc
@@ -351,6 +352,9 @@ def main(argv=None) -> int:
         f"{_pct(shots['within_20cm_rate'])} of those",
         flush=True,
     )
+    print("5. the first plan in a fresh process (imports and compiled-kernel cache included)")
+    first = first_plan(3 if not args.quick else 1)
+    print(f"  median {first['median']:.2f} s over {first['n']} fresh processes", flush=True)
     snopt = speeds["snopt"]
     result = {
         "machine": machine(),
@@ -367,11 +371,18 @@ def main(argv=None) -> int:
         },
         "arm_time_s": {"median_cold": snopt["arm_s"]["median"]},
         "baseline": {"median_s": base["median_s"], "ratio_median": base["ratio_median"]},
+        "first_plan_s": first["median"],
         "real_shots": {
             k: shots[k]
             for k in ("n", "solved", "reachable", "legal_rate_reachable", "within_20cm_rate")
         },
-        "details": {"speed": speeds, "baseline": base, "scaling": scale, "real_shots": shots},
+        "details": {
+            "speed": speeds,
+            "baseline": base,
+            "scaling": scale,
+            "real_shots": shots,
+            "first_plan": first,
+        },
         "wall_time_s": time.perf_counter() - started,
     }
     out = args.out or (RESULTS / ("latest_quick.json" if args.quick else "latest.json"))
@@ -379,6 +390,30 @@ def main(argv=None) -> int:
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out} ({result['wall_time_s']:.0f} s)")
     return 0
+
+
+_FIRST_PLAN = """
+import time
+started = time.perf_counter()
+from drake_tt.core.params import Params
+from drake_tt.evaluation.scenarios import TOPSPIN
+from drake_tt.planning.ball_program import plan_ball
+plan = plan_ball(TOPSPIN.request(), Params())
+assert plan.status == "solved", plan.message
+print(time.perf_counter() - started)
+"""
+
+
+def first_plan(repeats: int) -> dict:
+    """Seconds from a fresh interpreter's first import to its first solved ball plan (the
+    interpreter's own start-up excluded), median of ``repeats`` processes."""
+    times = []
+    for _ in range(repeats):
+        done = subprocess.run(
+            [sys.executable, "-c", _FIRST_PLAN], capture_output=True, text=True, check=True
+        )
+        times.append(float(done.stdout.strip().splitlines()[-1]))
+    return {"median": float(np.median(times)), "each": times, "n": repeats}
 
 
 def _pct(x):

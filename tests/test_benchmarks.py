@@ -23,6 +23,7 @@ def check_schema(data):
     for key in ["solved", "reachable", "legal_rate_reachable", "within_20cm_rate"]:
         assert 0.0 <= data["real_shots"][key] <= 1.0
     assert data["plan_time_s"]["median_cold"] > 0 and data["baseline"]["median_s"] > 0
+    assert 0 < data["first_plan_s"] < 120
 
 
 def test_quick_benchmark_runs_and_writes_its_results(tmp_path):
