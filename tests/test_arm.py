@@ -203,3 +203,18 @@ def test_closed_loop_diagram_has_named_ports(params, kinematics):
     n = kinematics.num_joints
     assert loop.diagram.GetOutputPort("arm_state").size() == 2 * n
     assert loop.diagram.GetOutputPort("racket_state").size() == 13
+
+
+def test_one_closed_loop_diagram_runs_from_two_contexts(params, kinematics):
+    """Nothing in the diagram keeps run state outside the Context: two runs of one built
+    diagram give the same landing."""
+    from drake_tt.control.closed_loop import build_closed_loop, simulate_closed_loop
+    from drake_tt.planning.arm_program import plan_arm
+    from drake_tt.planning.ball_program import plan_ball
+
+    ball = plan_ball(TOPSPIN.request(), params)
+    loop = build_closed_loop(plan_arm(ball.hit, kinematics).trajectory, params)
+    end = ball.hit.time + ball.landing_time_after_hit + 0.1
+    runs = [simulate_closed_loop(loop, ball.request.initial_state, end) for _ in range(2)]
+    kinds = [[(e.kind.value, round(e.time, 9)) for e in r.ball.events] for r in runs]
+    assert kinds[0] == kinds[1] and ("racket", round(runs[0].ball.events[1].time, 9)) in kinds[0]

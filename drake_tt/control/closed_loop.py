@@ -39,28 +39,37 @@ from drake_tt.sim.simulator import (
 
 
 class RacketStateFromPlant(LeafSystem):
-    """Input ``plant_state`` [q, v] of the whole plant; output ``racket_state`` (13, as
-    :class:`drake_tt.sim.simulator.RacketState`): the racket frame's actual pose and velocity."""
+    """Inputs ``body_poses`` and ``body_spatial_velocities`` (the plant's output ports);
+    output ``racket_state`` (13, as :class:`drake_tt.sim.simulator.RacketState`): the
+    racket frame's actual pose and velocity. Stateless — everything comes from the
+    Context — so one diagram can be simulated from several contexts."""
 
     def __init__(self, scene: Scene):
         super().__init__()
-        self._plant = scene.plant
-        self._frame = scene.racket_frame
-        self._context = scene.plant.CreateDefaultContext()
-        n = scene.plant.num_positions() + scene.plant.num_velocities()
-        self._state_port = self.DeclareVectorInputPort("plant_state", n)
+        frame = scene.racket_frame
+        body = frame.body()
+        self._body_index = int(body.index())
+        # The racket frame's fixed pose in its body (its offset never changes).
+        self._X_BR = frame.GetFixedPoseInBodyFrame()
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", scene.plant.get_body_poses_output_port().Allocate()
+        )
+        self._velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities",
+            scene.plant.get_body_spatial_velocities_output_port().Allocate(),
+        )
         self.DeclareVectorOutputPort("racket_state", BasicVector(RACKET_STATE_SIZE), self._Calc)
 
     def _Calc(self, context, output):
-        x = self._state_port.Eval(context)
-        self._plant.SetPositionsAndVelocities(self._context, x)
-        X = self._frame.CalcPoseInWorld(self._context)
-        V = self._frame.CalcSpatialVelocityInWorld(self._context)
-        q = X.rotation().ToQuaternion()
+        X_WB = self._poses.Eval(context)[self._body_index]
+        V_WB = self._velocities.Eval(context)[self._body_index]
+        X_WR = X_WB @ self._X_BR
+        offset = X_WB.rotation() @ self._X_BR.translation()  # p_BoRo expressed in W
+        w = V_WB.rotational()
+        v = V_WB.translational() + np.cross(w, offset)
+        q = X_WR.rotation().ToQuaternion()
         output.SetFromVector(
-            np.concatenate(
-                [X.translation(), [q.w(), q.x(), q.y(), q.z()], V.translational(), V.rotational()]
-            )
+            np.concatenate([X_WR.translation(), [q.w(), q.x(), q.y(), q.z()], v, w])
         )
 
 
@@ -152,7 +161,11 @@ def build_closed_loop(
     builder.Connect(controller.get_output_port_control(), saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port(scene.arm))
     adapter = builder.AddSystem(RacketStateFromPlant(scene))
-    builder.Connect(plant.get_state_output_port(), adapter.get_input_port())
+    builder.Connect(plant.get_body_poses_output_port(), adapter.GetInputPort("body_poses"))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(),
+        adapter.GetInputPort("body_spatial_velocities"),
+    )
     ball = builder.AddSystem(BallSimulator(params))
     ball.set_name("ball")
     builder.Connect(adapter.get_output_port(), ball.get_racket_input_port())
