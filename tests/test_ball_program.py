@@ -251,3 +251,28 @@ def test_a_ball_past_its_bounce_is_planned_from_where_it_is(params):
     early = plan_ball(BallRequest(request.initial_state, request.target, 0.45, bounced=True),
                       params)  # fmt: skip
     assert early.status == FAILED and "past its bounce" in early.message
+
+
+def test_compiled_rollout_equals_the_reference(params):
+    """The shooting program's compiled rollout (racket map in closed form) against the
+    numpy path with AutoDiff through physics.racket_bounce: values and Jacobians."""
+    from drake_tt.planning.ball_types import PlannerOptions
+    from drake_tt.planning.shooting import ShootingProgram
+    from drake_tt.sim.incoming import predict_incoming
+
+    rng = np.random.default_rng(9)
+    for scenario in STANDARD[:4]:
+        request = scenario.request()
+        incoming = predict_incoming(request.initial_state, params)
+        program = ShootingProgram(request, params, PlannerOptions(), incoming)
+        z0 = program.initial_guess()
+        for _ in range(5):
+            z = z0 + rng.normal(0, [0.02, 0.1, 0.1, 0.3, 0.3, 0.3, 0.02, 0.02])
+            fast, reference = program.rollout(z), program.rollout_reference(z)
+            for name in ("hit_states", "hit", "J_hit", "after", "J_after", "return_states",
+                         "J_return", "descent_states", "J_descent"):  # fmt: skip
+                np.testing.assert_allclose(
+                    np.asarray(getattr(fast, name)),
+                    np.asarray(getattr(reference, name)),
+                    rtol=1e-9, atol=1e-9, err_msg=name,
+                )  # fmt: skip

@@ -13,6 +13,7 @@ from pydrake.solvers import MathematicalProgram
 
 from drake_tt.core import flight, physics
 from drake_tt.core.params import Params
+from drake_tt.planning import shooting_kernels as kernels
 from drake_tt.planning.ball_types import (
     AZIMUTH,
     DECISION_SIZE,
@@ -82,6 +83,33 @@ class ShootingProgram:
         if cached is not None:
             return cached
         self.evaluations += 1
+        o, p = self.options, self.params
+        ball = p.ball
+        alpha = p.racket.impulse_coefficient / ball.mass
+        out = kernels.rollout(
+            np.asarray(self.incoming.state_after_bounce, dtype=float),
+            np.asarray(z, dtype=float),
+            o.hit_steps,
+            o.net_steps,
+            o.landing_steps,
+            ball.drag_coefficient,
+            ball.magnus_coefficient,
+            p.gravity,
+            alpha,
+            p.racket.restitution,
+            alpha * ball.mass * ball.radius / ball.inertia,
+            ball.radius,
+        )
+        hit_states, _, hit, J_hit, after, J_after, ret, J_ret, descent, J_descent = out
+        result = _Rollout(hit_states, hit, J_hit, after, J_after, ret, J_ret, descent, J_descent)
+        if len(self._cache) > 64:
+            self._cache.clear()
+        self._cache[key] = result
+        return result
+
+    def rollout_reference(self, z: np.ndarray) -> _Rollout:
+        """:meth:`rollout` in numpy, with the racket map by AutoDiff through the shared
+        physics: the reference the compiled kernel is tested against (not cached)."""
         o, params = self.options, self.params
         z = np.asarray(z, dtype=float)
         e = np.eye(DECISION_SIZE)
@@ -120,7 +148,7 @@ class ShootingProgram:
             o.landing_steps,
             params,
         )
-        result = _Rollout(
+        return _Rollout(
             hit_states,
             hit,
             J_hit,
@@ -131,10 +159,6 @@ class ShootingProgram:
             descent_states,
             J_descent,
         )
-        if len(self._cache) > 64:
-            self._cache.clear()
-        self._cache[key] = result
-        return result
 
     # -- program ------------------------------------------------------------------------
 
