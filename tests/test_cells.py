@@ -90,11 +90,6 @@ def _urdf(name):
     return ET.parse(str(models_dir() / name)).getroot()
 
 
-def _box_sizes(root, link_name):
-    link = next(lk for lk in root.iter("link") if lk.get("name") == link_name)
-    return [[float(v) for v in box.get("size").split()] for box in link.iter("box")]
-
-
 def test_table_urdf_matches_the_geometry():
     g = Params().geometry
     root = _urdf("table.urdf")

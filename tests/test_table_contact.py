@@ -254,3 +254,11 @@ def test_fast_contact_dynamics_equal_the_reference(params):
             reference, n_reference = ball.contact_derivative_reference(x, mode, slip)
             np.testing.assert_allclose(fast, reference, rtol=1e-12, atol=1e-12)
             assert n_fast == pytest.approx(n_reference, rel=1e-12, abs=1e-12)
+
+
+def test_batch_signed_distances_equal_the_scalar_ones(params):
+    box = table_top_box(params.geometry)
+    points = np.random.default_rng(4).uniform([-2, -1, -0.2], [2, 1, 0.3], (200, 3))
+    np.testing.assert_allclose(
+        box.signed_distances(points), [box.signed_distance(p) for p in points], atol=1e-15
+    )

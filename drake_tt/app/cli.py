@@ -427,7 +427,7 @@ def _run_plan(args: argparse.Namespace) -> int:
         cell, solver=args.solver, formulation=args.formulation, cost=args.cost
     )
     if not args.no_arm:
-        return _run_plan_with_arm(args, request, params, options)
+        return _run_plan_with_arm(args, request, params, options, cell)
     plan = plan_ball(request, params, options)
     verification = verify_ball_plan(plan, params) if plan.hit is not None else None
     if args.json:
@@ -495,11 +495,11 @@ def _print_plan(plan) -> None:
         )
 
 
-def _run_plan_with_arm(args, request, params, options) -> int:
+def _run_plan_with_arm(args, request, params, options, cell) -> int:
     from drake_tt.control.rally import plan_rally
     from drake_tt.robot.scene import ArmKinematics
 
-    rally = plan_rally(request, params, options, kinematics=ArmKinematics(load_cell(args.cell)))
+    rally = plan_rally(request, params, options, kinematics=ArmKinematics(cell))
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
     if args.json:
         from drake_tt.output.serialize import rally_json
@@ -510,7 +510,7 @@ def _run_plan_with_arm(args, request, params, options) -> int:
         from drake_tt.output.visualization import SceneReplay, start_meshcat
 
         meshcat = start_meshcat()
-        replay = SceneReplay(meshcat, params, cell=load_cell(args.cell))
+        replay = SceneReplay(meshcat, params, cell=cell)
         replay.record(loop.ball, arm_positions=loop.arm_positions)
         if args.html:
             with open(args.html, "w") as f:

@@ -28,6 +28,13 @@ class Box:
         outside = math.sqrt(sum(max(qi, 0.0) ** 2 for qi in q))
         return outside + min(max(q), 0.0)
 
+    def signed_distances(self, points: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` of many points (N, 3) at once (N,); the scalar one is
+        for witness functions, where numpy's call overhead would dominate."""
+        q = np.abs(np.asarray(points, dtype=float) - self.center) - self.half_size
+        outside = np.sqrt(np.sum(np.maximum(q, 0.0) ** 2, axis=1))
+        return outside + np.minimum(np.max(q, axis=1), 0.0)
+
     def closest_point(self, p: np.ndarray) -> np.ndarray:
         """The point of the (solid) box nearest to ``p`` (``p`` itself when inside)."""
         lo = np.subtract(self.center, self.half_size)

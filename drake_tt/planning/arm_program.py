@@ -367,19 +367,14 @@ def check_arm_plan(
     options: ArmOptions | None = None,
     q_start: np.ndarray | None = None,
 ) -> list[str]:
-    """Re-checks the arm plan against its constraints by forward kinematics, numeric
-    differentiation of the trajectory and the limits; one message per problem."""
+    """Re-checks the arm plan: the hit and every joint limit by :func:`check_stroke`, the
+    start and end states, and the spline's derivatives against finite differences of q;
+    one message per problem."""
     options = options or ArmOptions()
     q_start = kinematics.home if q_start is None else q_start
-    problems = []
     traj = plan.trajectory
-    e = plan.hit_errors
-    if e["position_m"] > 2 * options.position_tolerance * np.sqrt(3):
-        problems.append(f"hit: racket {e['position_m'] * 1e3:.2f} mm from the planned point")
-    if e["normal_rad"] > 1.5 * options.normal_tolerance:
-        problems.append(f"hit: normal {np.degrees(e['normal_rad']):.2f} deg off")
-    if e["velocity_m_s"] > 2 * options.velocity_tolerance * np.sqrt(3):
-        problems.append(f"hit: racket velocity {e['velocity_m_s']:.4f} m/s off")
+    # The hit and the joint limits: the independent check (URDF limits, a fresh plant).
+    problems = list(check_stroke(traj, hit, kinematics, hit_tolerances(options)).problems)
     if np.max(np.abs(traj.value(traj.start_time())[:, 0] - q_start)) > 1e-6:
         problems.append("start: not at the start configuration")
     if np.max(np.abs(traj.value(traj.end_time())[:, 0] - kinematics.home)) > 1e-6:
@@ -389,20 +384,10 @@ def check_arm_plan(
         problems.append("end: not at rest")
     # Velocity and acceleration as finite differences of q: the spline's derivatives agree.
     h = 1e-5
-    for t in np.linspace(0.05, traj.end_time() - 0.05, 9):
+    for t in np.linspace(traj.start_time() + 0.05, traj.end_time() - 0.05, 9):
         numeric = (traj.value(t + h) - traj.value(t - h))[:, 0] / (2 * h)
         if np.max(np.abs(numeric - d1.value(t)[:, 0])) > 1e-4:
             problems.append(f"t = {t:.3f} s: q and q-dot disagree")
-    k = kinematics
-    for i, name in enumerate(k.joint_names):
-        if np.any(plan.q[:, i] < k.position_lower[i] - 1e-6) or np.any(
-            plan.q[:, i] > k.position_upper[i] + 1e-6
-        ):
-            problems.append(f"{name}: position outside its range")
-        if np.max(np.abs(plan.qdot[:, i])) > k.velocity_limit[i] * (1 + 1e-6):
-            problems.append(f"{name}: speed above its limit")
-        if np.max(np.abs(plan.qddot[:, i])) > k.acceleration_limit[i] * (1 + 1e-6):
-            problems.append(f"{name}: acceleration above its limit")
     return problems
 
 

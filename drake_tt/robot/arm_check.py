@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +36,14 @@ class JointLimits:
 
 
 def urdf_joint_limits(path: str | Path) -> list[JointLimits]:
-    """The limits of every revolute or prismatic joint of a URDF, in file order."""
-    root = ET.parse(str(path)).getroot()
+    """The limits of every revolute or prismatic joint of a URDF, in file order (parsed
+    once per file and process)."""
+    return list(_parsed_limits(str(Path(path).resolve())))
+
+
+@lru_cache(maxsize=16)
+def _parsed_limits(path: str) -> tuple[JointLimits, ...]:
+    root = ET.parse(path).getroot()
     limits = []
     for joint in root.iter("joint"):
         if joint.get("type") not in ("revolute", "prismatic"):
@@ -55,7 +62,7 @@ def urdf_joint_limits(path: str | Path) -> list[JointLimits]:
                 effort=float(limit.get("effort")),
             )
         )
-    return limits
+    return tuple(limits)
 
 
 @dataclass

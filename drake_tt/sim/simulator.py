@@ -72,10 +72,6 @@ class BallMode(str, enum.Enum):
         return self.value
 
 
-# Kept for callers that compare with plain strings.
-TABLE, RACKET, NET, FLOOR = (
-    k.value for k in (EventKind.TABLE, EventKind.RACKET, EventKind.NET, EventKind.FLOOR)
-)
 END_KINDS = (EventKind.NET, EventKind.FLOOR, EventKind.REST)
 
 # A bounce that leaves the ball with a normal speed below this stays on the table: it
@@ -906,13 +902,13 @@ def collect_ball_run(
         end = events[-1].kind.value
     params = ball.params
     box, r = table_top_box(params.geometry), params.ball.radius
-    for t, x in zip(times, states, strict=True):
-        depth = r - box.signed_distance(x[0:3])
-        if depth > 1e-6:
-            raise SimulationError(
-                f"the ball is {depth * 1e3:.3f} mm inside the table at t = {t:.6f} s "
-                f"(position {np.round(x[0:3], 6).tolist()})"
-            )
+    depths = r - box.signed_distances(np.asarray(states)[:, 0:3])
+    if len(depths) and depths.max() > 1e-6:
+        i = int(np.argmax(depths))
+        raise SimulationError(
+            f"the ball is {depths[i] * 1e3:.3f} mm inside the table at t = {times[i]:.6f} s "
+            f"(position {np.round(states[i][0:3], 6).tolist()})"
+        )
     return BallRun(
         time=np.asarray(times),
         state=np.asarray(states),
