@@ -42,11 +42,12 @@ def _vector(length: int, max_norm: float | None = None, quantity: str = "", unit
         if not np.all(np.isfinite(values)):
             raise argparse.ArgumentTypeError(f"{text!r} must be finite numbers (no NaN or inf)")
         if max_norm is not None:
-            norm = math.hypot(*values)
-            if norm > max_norm:
-                raise argparse.ArgumentTypeError(
-                    f"{quantity} {norm:.6g} {unit} is outside the range [0, {max_norm:g}] {unit}"
-                )
+            from drake_tt.sim.simulator import check_magnitude
+
+            try:
+                check_magnitude(values, max_norm, quantity, unit)
+            except ValueError as err:
+                raise argparse.ArgumentTypeError(str(err)) from None
         return values
 
     return parse
@@ -67,14 +68,6 @@ def _number(upper: float, zero_allowed: bool = False):
         return value
 
     return parse
-
-
-def _positive(upper: float):
-    return _number(upper)
-
-
-def _non_negative(upper: float):
-    return _number(upper, zero_allowed=True)
 
 
 # Positions farther than this from the table's centre are not a table-tennis scene (and
@@ -227,14 +220,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_ball_state(simulate)
     simulate.add_argument(
         "--duration",
-        type=_positive(60.0),
+        type=_number(60.0),
         default=2.0,
         metavar="S",
         help="simulated seconds (default 2; the run ends earlier at the net or floor)",
     )
     simulate.add_argument(
         "--sample-rate",
-        type=_positive(100000.0),
+        type=_number(100000.0),
         default=1000.0,
         metavar="HZ",
         help="trajectory samples per second (default 1000)",
@@ -260,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument(
         "--racket-time",
-        type=_non_negative(60.0),
+        type=_number(60.0, zero_allowed=True),
         default=0.0,
         metavar="T",
         help="the time at which the racket passes --racket-position (default 0); with a "
@@ -289,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument(
         "--time",
         required=True,
-        type=_positive(5.0),
+        type=_number(5.0),
         metavar="T",
         help="flight time from the hit to the landing, s",
     )

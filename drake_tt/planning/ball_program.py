@@ -107,38 +107,30 @@ def _plan_ball(
 ) -> BallPlan:
     options = options or PlannerOptions()
     started = time.perf_counter()
-    try:
-        incoming = predict_incoming(request.initial_state, params, bounced=request.bounced)
-    except InfeasibleRequest as err:
+
+    def failed(message: str, **fields) -> BallPlan:
         return BallPlan(
             status=FAILED,
-            message=str(err),
+            message=message,
             request=request,
             options=options,
             solve_time_s=time.perf_counter() - started,
+            **fields,
         )
+
+    try:
+        incoming = predict_incoming(request.initial_state, params, bounced=request.bounced)
+    except InfeasibleRequest as err:
+        return failed(str(err))
     if options.formulation == "report":
         from drake_tt.planning.report_program import solve_report_program
 
         if request.bounced:
-            return BallPlan(
-                status=FAILED,
-                message="the report formulation plans from before the bounce; use shooting",
-                request=request,
-                options=options,
-                solve_time_s=time.perf_counter() - started,
-            )
+            return failed("the report formulation plans from before the bounce; use shooting")
         return solve_report_program(request, params, options, incoming, warm_start, started)
     unreachable = out_of_reach(incoming, params, options)
     if unreachable:
-        return BallPlan(
-            status=FAILED,
-            message=unreachable,
-            request=request,
-            options=options,
-            out_of_reach=True,
-            solve_time_s=time.perf_counter() - started,
-        )
+        return failed(unreachable, out_of_reach=True)
     program = ShootingProgram(request, params, options, incoming)
     solver, settings = make_solver(options)
     guesses = []

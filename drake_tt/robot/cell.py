@@ -10,6 +10,7 @@ default); any YAML file of the same schema is a cell too.
 at run time.)
 """
 
+import copy
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -144,31 +145,24 @@ def cell_path(name_or_file: str) -> Path:
 
 
 def load_cell(name_or_file: str | None = None) -> RobotCell:
-    """Loads a cell by its shipped name (default ``kr6``) or from a YAML file."""
+    """Loads a cell by its shipped name (default ``kr6``) or from a YAML file; each file
+    is parsed once per process, and every call gets its own copy."""
     path = cell_path(name_or_file or DEFAULT_CELL)
-    return _load(str(path.resolve()) if path.exists() else str(path))
+    if not path.is_file():
+        raise CellError(f"--cell: no such file {str(path)!r}")
+    return copy.deepcopy(_load_cached(str(path.resolve())))
 
 
 @lru_cache(maxsize=16)
 def _load_cached(path: str) -> RobotCell:
     try:
         cell = yaml_load_typed(schema=RobotCell, filename=path)
-    except FileNotFoundError:
-        raise CellError(f"--cell: no such file {path!r}") from None
     except (RuntimeError, UnicodeDecodeError, OSError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise CellError(f"--cell: {path} is not a valid cell: {first}") from None
     cell.source = path
     validate_cell(cell)
     return cell
-
-
-def _load(path: str) -> RobotCell:
-    import copy
-
-    if not Path(path).is_file():
-        raise CellError(f"--cell: no such file {path!r}")
-    return copy.deepcopy(_load_cached(path))
 
 
 def validate_cell(cell: RobotCell) -> None:

@@ -782,6 +782,14 @@ def resolving_max_step(
     return min(DEFAULT_MAX_STEP, 0.9 * band / max(bound, 1e-9))
 
 
+def check_magnitude(vector, limit: float, quantity: str, unit: str) -> None:
+    """Raises ``ValueError`` naming ``quantity`` when |vector| exceeds ``limit``: the one
+    range check of speeds and spins, for the library and the CLI alike."""
+    size = math.hypot(*np.asarray(vector, dtype=float))
+    if not (math.isfinite(size) and size <= limit):
+        raise ValueError(f"{quantity} {size:.6g} {unit} is outside the range [0, {limit:g}] {unit}")
+
+
 def validate_initial_state(state: np.ndarray, params: Params) -> None:
     """Raises ``ValueError`` when the ball would start inside the table, against or inside
     the net, below the floor, or outside the documented speed and spin ranges.
@@ -793,14 +801,8 @@ def validate_initial_state(state: np.ndarray, params: Params) -> None:
         raise ValueError(f"the ball state must be 9 finite numbers, got {state!r}")
     p = state[0:3]
     r = params.ball.radius
-    speed, spin = math.hypot(*state[3:6]), math.hypot(*state[6:9])
-    if speed > MAX_BALL_SPEED:
-        raise ValueError(
-            f"ball speed {speed:.6g} m/s is outside [0, {MAX_BALL_SPEED:g}] m/s "
-            "(faster than any recorded smash)"
-        )
-    if spin > MAX_SPIN:
-        raise ValueError(f"spin {spin:.6g} rad/s is outside [0, {MAX_SPIN:g}] rad/s")
+    check_magnitude(state[3:6], MAX_BALL_SPEED, "ball speed", "m/s")
+    check_magnitude(state[6:9], MAX_SPIN, "spin", "rad/s")
     if table_top_box(params.geometry).signed_distance(p) < r - _TOUCHING:
         raise ValueError(f"position {p.tolist()} puts the ball inside the table (radius {r} m)")
     if net_box(params.geometry).signed_distance(p) <= r:
@@ -811,9 +813,7 @@ def validate_initial_state(state: np.ndarray, params: Params) -> None:
 
 def validate_racket(racket: RacketState) -> None:
     """Raises ``ValueError`` for a racket faster than :data:`MAX_RACKET_SPEED`."""
-    speed = math.hypot(*np.asarray(racket.velocity, dtype=float))
-    if not math.isfinite(speed) or speed > MAX_RACKET_SPEED:
-        raise ValueError(f"racket speed {speed:.6g} m/s is outside [0, {MAX_RACKET_SPEED:g}] m/s")
+    check_magnitude(racket.velocity, MAX_RACKET_SPEED, "racket speed", "m/s")
 
 
 def validate_sampling(duration: float, sample_rate: float) -> None:
