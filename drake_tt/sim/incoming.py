@@ -61,8 +61,9 @@ def _crossing(
 
 
 def _after_flight(x, params, step, horizon, lowest_height):
-    """Samples of the flight from x until it drops below ``lowest_height``, passes
-    x = -2.6 m (behind the arm's base) or ``horizon`` seconds have passed."""
+    """Samples of the flight from x (times from 0) until it drops below
+    ``lowest_height``, passes x = -2.6 m (behind the arm's base: far enough for every hit
+    the arm can make) or ``horizon`` seconds have passed."""
     times, states, z, t = [0.0], [x.copy()], x, 0.0
     while t < horizon and z[2] > lowest_height and z[0] > -2.6:
         z = np.array(flight.rk4_step_fast(z, step, params))
@@ -151,14 +152,9 @@ def predict_incoming(
             states.append(contact.copy())
             v_after, w_after = physics.table_bounce(contact[3:6], contact[6:9], params)
             after = np.concatenate([contact[0:3], v_after, w_after])
-            after_times, after_states = [t], [after.copy()]
-            z, tz = after, t
-            # Far enough for every hit the arm can make (its base is at x = -2.2 m).
-            while tz - t < horizon_after and z[2] > lowest_height and z[0] > -2.6:
-                z = np.array(flight.rk4_step_fast(z, step, params))
-                tz += step
-                after_times.append(tz)
-                after_states.append(z.copy())
+            after_time, after_state = _after_flight(
+                after, params, step, horizon_after, lowest_height
+            )
             return IncomingBall(
                 initial_state=np.asarray(initial_state, dtype=float),
                 bounce_time=t,
@@ -166,8 +162,8 @@ def predict_incoming(
                 state_after_bounce=after,
                 before_time=np.array(times),
                 before_state=np.array(states),
-                after_time=np.array(after_times),
-                after_state=np.array(after_states),
+                after_time=t + after_time,
+                after_state=after_state,
             )
         x, t = y, t + step
         times.append(t)
