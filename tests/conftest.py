@@ -59,12 +59,12 @@ def validate_document(document: dict) -> str:
 
 @pytest.fixture(autouse=True)
 def _validate_cli_json(monkeypatch):
-    from drake_tt.app import cli
+    from drake_tt.app import common as cli
 
-    original = cli._write_json
+    original = cli.write_json
 
     def checked(destination, payload):
         validate_document(payload)
         return original(destination, payload)
 
-    monkeypatch.setattr(cli, "_write_json", checked)
+    monkeypatch.setattr(cli, "write_json", checked)

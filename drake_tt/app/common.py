@@ -1,0 +1,255 @@
+"""What the ``drake-tt`` commands share: the one-line usage error, the argument
+parser that raises it, number and vector parsing, the options several commands take, and
+writing results."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message is one line naming the argument."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage dump
+        raise UsageError(message)
+
+
+def vector(length: int, max_norm: float | None = None, quantity: str = "", unit: str = ""):
+    def parse(text: str) -> np.ndarray:
+        parts = text.split(",")
+        if len(parts) != length:
+            raise argparse.ArgumentTypeError(
+                f"needs {length} comma-separated numbers, got {text!r}"
+            )
+        try:
+            values = np.array([float(part) for part in parts])
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a list of numbers") from None
+        if not np.all(np.isfinite(values)):
+            raise argparse.ArgumentTypeError(f"{text!r} must be finite numbers (no NaN or inf)")
+        if max_norm is not None:
+            from drake_tt.sim.simulator import check_magnitude
+
+            try:
+                check_magnitude(values, max_norm, quantity, unit)
+            except ValueError as err:
+                raise argparse.ArgumentTypeError(str(err)) from None
+        return values
+
+    return parse
+
+
+def number(upper: float, zero_allowed: bool = False):
+    """A finite number in (0, upper], or [0, upper] with ``zero_allowed``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        low_ok = value >= 0.0 if zero_allowed else value > 0.0
+        if not (math.isfinite(value) and low_ok and value <= upper):
+            bracket = "[" if zero_allowed else "("
+            raise argparse.ArgumentTypeError(f"must be in {bracket}0, {upper}], got {text}")
+        return value
+
+    return parse
+
+
+# Positions farther than this from the table's centre are not a table-tennis scene (and
+# would overflow the distance computations near 1e154 m).
+MAX_DISTANCE = 100.0  # m
+
+# A value such as "-4,0,3" would be taken for an option; glue it to its flag instead.
+NEGATIVE_VALUE = re.compile(r"^-[\d.]")
+
+
+def glue_negative_values(argv: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    for token in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and NEGATIVE_VALUE.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def add_cell(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--cell",
+        metavar="NAME|FILE",
+        default=None,
+        help="robot cell: a shipped cell's name (default kr6) or a cell YAML file",
+    )
+
+
+def add_params(parser: argparse.ArgumentParser) -> None:
+    from drake_tt.core.params import presets
+
+    parser.add_argument(
+        "--params",
+        metavar="FILE|PRESET",
+        help=f"TOML file of physical parameters, or a preset: {', '.join(presets())}",
+    )
+
+
+def add_common(parser: argparse.ArgumentParser) -> None:
+    add_cell(parser)
+    add_params(parser)
+    parser.add_argument(
+        "--json", metavar="PATH", help="write results as JSON to PATH ('-' for stdout)"
+    )
+    parser.add_argument(
+        "--html", metavar="PATH", help="write a self-contained Meshcat HTML replay to PATH"
+    )
+    parser.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the replay live in Meshcat and keep serving it until Ctrl-C",
+    )
+
+
+def serve_until_interrupted(meshcat) -> None:
+    import time
+
+    print(f"Meshcat: {meshcat.web_url()}  (replay in slow motion; Ctrl-C to quit)", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+
+
+KERNEL_FOLDERS = ("/proc", "/sys")
+
+
+def check_writable(path: str | None, flag: str) -> None:
+    """Fails with one line unless ``path`` can be written (tested by creating it)."""
+    import os
+
+    if path is None or (path == "-" and flag == "--json"):
+        return
+    if path == "":
+        hint = " (use '-' for standard output)" if flag == "--json" else ""
+        raise UsageError(f"{flag}: the path is empty{hint}")
+    if path == "-":
+        raise UsageError(f"{flag}: '-' is not supported here; give a file path")
+    full = os.path.realpath(path)
+    if any(full == d or full.startswith(d + "/") for d in KERNEL_FOLDERS):
+        raise UsageError(f"{flag}: {path!r} is in a kernel interface folder, not a file")
+    if os.path.isdir(full):
+        raise UsageError(f"{flag}: {path!r} is a directory; give a file path")
+    folder = os.path.dirname(full)
+    if not os.path.isdir(folder):
+        raise UsageError(f"{flag}: folder {folder!r} does not exist")
+    if os.path.exists(full):
+        if not os.path.isfile(full) and full != os.devnull:
+            raise UsageError(f"{flag}: {path!r} is not a regular file")
+        if not os.access(full, os.W_OK):
+            raise UsageError(f"{flag}: {path!r} is not writable")
+        return
+    try:
+        os.close(os.open(full, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except OSError as err:
+        raise UsageError(f"{flag}: cannot create {path!r}: {err.strerror}") from None
+    os.unlink(full)
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    check_writable(getattr(args, "json", None), "--json")
+    check_writable(getattr(args, "html", None), "--html")
+
+
+def checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
+    """The ball state of --position/--velocity/--spin, checked against the scene, and the
+    output paths checked writable — before any work is done."""
+    from drake_tt.sim.simulator import validate_initial_state
+
+    state = np.concatenate([args.position, args.velocity, args.spin])
+    try:
+        validate_initial_state(state, params)
+    except ValueError as err:
+        raise UsageError(f"--position: {err}") from None
+    return state
+
+
+def add_ball_state(parser: argparse.ArgumentParser) -> None:
+    from drake_tt.sim.simulator import MAX_BALL_SPEED, MAX_SPIN
+
+    parser.add_argument(
+        "--position",
+        required=True,
+        type=vector(3, MAX_DISTANCE, "distance from the table's centre", "m"),
+        metavar="X,Y,Z",
+        help=f"ball centre, m (within {MAX_DISTANCE:g} m of the table's centre)",
+    )
+    parser.add_argument(
+        "--velocity",
+        required=True,
+        type=vector(3, MAX_BALL_SPEED, "ball speed", "m/s"),
+        metavar="VX,VY,VZ",
+        help=f"ball velocity, m/s (speed at most {MAX_BALL_SPEED:g})",
+    )
+    parser.add_argument(
+        "--spin",
+        type=vector(3, MAX_SPIN, "spin", "rad/s"),
+        default=np.zeros(3),
+        metavar="WX,WY,WZ",
+        help=f"angular velocity in rad/s (default 0,0,0; at most {MAX_SPIN:g} rad/s)",
+    )
+
+
+def add_goal(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target",
+        required=True,
+        type=vector(2),
+        metavar="X,Y",
+        help="landing point on the opponent's half (x > 0), m",
+    )
+    parser.add_argument(
+        "--time",
+        required=True,
+        type=number(5.0),
+        metavar="T",
+        help="flight time from the hit to the landing, s",
+    )
+
+
+def write_json(destination: str, payload: dict[str, Any]) -> None:
+    from drake_tt.output.serialize import dumps
+
+    text = dumps(payload)
+    if destination == "-":
+        sys.stdout.write(text + "\n")
+    else:
+        with open(destination, "w") as f:
+            f.write(text + "\n")
+
+
+def check_target(target: np.ndarray, params) -> None:
+    """The target must be a point of the opponent's half: 0 < x < L/2, |y| < W/2."""
+    g = params.geometry
+    x, y = float(target[0]), float(target[1])
+    if not (0.0 < x < g.half_length and abs(y) < g.half_width):
+        raise UsageError(
+            f"--target: ({x:g}, {y:g}) m is not on the opponent's half "
+            f"(0 < x < {g.half_length:g} m, |y| < {g.half_width:g} m)"
+        )
+
+
+def write_text(destination: str, text: str) -> None:
+    try:
+        with open(destination, "w") as f:
+            f.write(text)
+    except OSError as err:
+        raise UsageError(f"--out: cannot write {destination!r}: {err.strerror}") from None

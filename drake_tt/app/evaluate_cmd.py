@@ -1,0 +1,112 @@
+"""``drake-tt evaluate``: many real shots planned and played in closed loop on Ray."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from drake_tt.app import common
+from drake_tt.app.common import UsageError
+from drake_tt.robot.cell import load_cell
+
+
+def add_parser(sub) -> None:
+    parser = sub.add_parser(
+        "evaluate",
+        help="plan and play many real shots in closed loop on Ray (local or a cluster)",
+        description=(
+            "Plans and plays each shot of a data file in closed loop on Ray: a local Ray "
+            "started by the command (--workers), or an existing cluster (--address). "
+            "Results stream to OUT/results.jsonl; a re-run with the same --out resumes. "
+            "Needs Ray: pip install 'drake_tt[cluster]'."
+        ),
+    )
+    parser.add_argument(
+        "--data",
+        required=True,
+        metavar="FILE",
+        help="shots: a JSON file in the layout of data/deepmind_rallies.json",
+    )
+    parser.add_argument(
+        "--sample",
+        type=int,
+        default=None,
+        metavar="N",
+        help="a seeded sample of N shots (default: all)",
+    )
+    parser.add_argument("--seed", type=int, default=2025, help="the sample's seed")
+    parser.add_argument(
+        "--target",
+        type=common.vector(2),
+        default=np.array([0.9, 0.0]),
+        metavar="X,Y",
+        help="landing point, m (default 0.9,0)",
+    )
+    parser.add_argument(
+        "--time",
+        type=common.number(5.0),
+        default=0.45,
+        metavar="T",
+        help="flight time from the hit to the landing, s (default 0.45)",
+    )
+    parser.add_argument(
+        "--noise-mm",
+        type=float,
+        default=0.0,
+        metavar="MM",
+        help="> 0: play through the player loop with this camera noise",
+    )
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--workers", type=int, default=2, help="local Ray workers (default 2)")
+    parser.add_argument(
+        "--address", default=None, help="an existing Ray cluster's address (ray start --head ...)"
+    )
+    parser.add_argument(
+        "--retries", type=int, default=2, help="retries of a shot whose worker died (default 2)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    common.add_cell(parser)
+    common.add_params(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+
+    from drake_tt.core.params import load_params
+
+    load_params(args.params)  # a bad file is one line here, not in every worker
+    load_cell(args.cell)
+    if not os.path.isfile(args.data):
+        raise UsageError(f"--data: no such file {args.data!r}")
+    for name, value, lo, hi in (
+        ("--workers", args.workers, 1, 512),
+        ("--retries", args.retries, 0, 20),
+    ):
+        if not lo <= value <= hi:
+            raise UsageError(f"{name} {value} is outside [{lo}, {hi}]")
+    if args.sample is not None and args.sample < 1:
+        raise UsageError(f"--sample {args.sample} is outside [1, all shots]")
+    if not (0.0 <= args.noise_mm <= 100.0):
+        raise UsageError(f"--noise-mm {args.noise_mm:g} is outside [0, 100] mm")
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise UsageError("evaluate needs Ray: pip install 'drake_tt[cluster]'") from None
+    from drake_tt.evaluation.evaluate import EvaluateConfig, evaluate
+
+    config = EvaluateConfig(
+        data=args.data, out=args.out, sample=args.sample, seed=args.seed,
+        cell=args.cell or "kr6", target=tuple(float(v) for v in args.target),
+        flight_time=args.time, noise_m=args.noise_mm * 1e-3, params=args.params,
+        workers=args.workers, address=args.address, retries=args.retries,
+    )  # fmt: skip
+    summary = evaluate(config, progress=not args.no_progress)
+    rate = summary["legal_rate_playable"]
+    print(
+        f"evaluate: {summary['shots']} shots in {args.out}/results.jsonl ({summary['played_now']} "
+        f"played now, {summary['errors']} errors); legal returns {summary['legal']} "
+        f"({'-' if rate is None else f'{rate:.1%}'} of the playable); "
+        f"wrote {args.out}/summary.json and summary.png"
+    )
+    return 130 if summary.get("interrupted") else 0
