@@ -102,8 +102,8 @@ def test_no_import_cycles():
     assert cycles == []
 
 
-def test_the_readme_shows_the_layers():
-    readme = (PACKAGE.parent / "README.md").read_text()
+def test_the_architecture_page_shows_every_layer():
+    page = (PACKAGE.parent / "docs" / "architecture.md").read_text()
     for names in LAYERS:
         for name in names:
-            assert f"drake_tt/{name}/" in readme, name
+            assert f"drake_tt/{name}/" in page, name
