@@ -1,0 +1,316 @@
+"""The ball as a Drake ``LeafSystem``: flight as continuous state, a witness function for
+every contact, and unrestricted-update events that apply the reset maps of
+:mod:`drake_tt.sim.contact` and :func:`drake_tt.core.physics.racket_bounce`."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    EventStatus,
+    LeafSystem,
+    State,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from drake_tt.core import physics
+from drake_tt.core.geometry import disc_distance, net_box
+from drake_tt.core.params import Params
+from drake_tt.sim.contact import LIFT_GAP, REST_SPEED, TOUCHING, TableContact
+from drake_tt.sim.events import (
+    BALL_STATE_SIZE,
+    END_KINDS,
+    BallLog,
+    BallMode,
+    ContactEvent,
+    EventKind,
+    contact_event,
+)
+from drake_tt.sim.racket import RACKET_STATE_SIZE, RacketState
+
+
+class BallSimulator(LeafSystem):
+    """Flight and contacts of one table-tennis ball.
+
+    Continuous state (9): [p_WB (3, m), v_WB (3, m/s), ω_WB (3, rad/s)] in the world frame.
+    Abstract state: a :class:`BallLog` (mode and events), read with :meth:`log`.
+
+    Input port ``racket_state`` (13, optional — leave unconnected for no racket): the racket
+    frame's pose and velocity, laid out as in :class:`RacketState`.
+
+    Output port ``ball_state`` (9): the continuous state.
+
+    Witness functions (all trigger when their guard goes from positive to non-positive):
+      - table (flight): distance from the ball centre to the table top minus r. Over the
+        surface this is p_z − r; at an edge or underneath it is the distance to the
+        nearest point, so the bounce is about that point's normal. A bounce that leaves
+        the ball slower than :data:`~drake_tt.sim.contact.CONTACT_SPEED` off the table
+        puts it in contact.
+      - racket: distance from the ball centre to the blade disc minus r, while the input is
+        connected. Applies :func:`physics.racket_bounce` in the racket frame (front face),
+        flipped (back face) or in the rim's normal frame.
+      - net: distance to the net (posts included) minus r. Ends the run.
+      - floor (flight): p_z − r − z_floor. Ends the run.
+      - leave (on the table): the normal force per unit mass; at zero the ball leaves the
+        table (at an edge, or lifted by the Magnus force).
+      - rolling (sliding): the slip along its initial direction; at zero the ball rolls.
+      - rest (rolling): speed − :data:`REST_SPEED`; on the surface this ends the run.
+    """
+
+    def __init__(self, params: Params, step_bound: float | None = 1e-3):
+        """``step_bound`` (s): a no-op periodic event at this period keeps every
+        integrator step this short even in a Simulator whose maximum step was left at
+        its default, so that no contact is stepped over at speeds up to ~40 m/s (see
+        :func:`~drake_tt.sim.runs.resolving_max_step` for faster rackets). ``None``
+        leaves the step to the integrator's settings."""
+        super().__init__()
+        if step_bound is not None:
+            self.DeclarePeriodicPublishEvent(step_bound, 0.0, self._StepBound)
+        self._params = params
+        self._table = TableContact(params)
+        self._table_lo, self._table_hi = self._table.bounds
+        self._net_box = net_box(params.geometry)
+        self._radius = params.ball.radius
+        self.DeclareContinuousState(BALL_STATE_SIZE)
+        self._log_index = self.DeclareAbstractState(AbstractValue.Make(BallLog()))
+        self._racket_port = self.DeclareVectorInputPort("racket_state", RACKET_STATE_SIZE)
+        self.DeclareVectorOutputPort(
+            "ball_state",
+            BasicVector(BALL_STATE_SIZE),
+            self._CalcBallState,
+            prerequisites_of_calc={self.xc_ticket()},
+        )
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
+        below = WitnessFunctionDirection.kPositiveThenNonPositive
+
+        def witness(name, guard, handler):
+            return self.MakeWitnessFunction(name, below, guard, UnrestrictedUpdateEvent(handler))
+
+        table = witness("table", self._TableGuard, self._OnTable)
+        net = witness("net", self._NetGuard, self._OnNet)
+        floor = witness("floor", self._FloorGuard, self._OnFloor)
+        leave = witness("leave", self._LeaveGuard, self._OnLeave)
+        rolling = witness("rolling", self._RollingGuard, self._OnRolling)
+        rest = witness("rest", self._RestGuard, self._OnRest)
+        self._witnesses = {
+            BallMode.FLIGHT: [table, net, floor],
+            BallMode.SLIDING: [net, leave, rolling],
+            BallMode.ROLLING: [net, leave, rest],
+        }
+        self._racket_witness = witness("racket", self._RacketGuard, self._OnRacket)
+
+    @property
+    def params(self) -> Params:
+        return self._params
+
+    def _StepBound(self, context):
+        return EventStatus.DidNothing()
+
+    def get_racket_input_port(self):
+        return self._racket_port
+
+    def set_ball_state(self, context: Context, state: np.ndarray) -> None:
+        """Sets the ball's state and clears its log (the mode is found at initialisation)."""
+        context.SetContinuousState(np.asarray(state, dtype=float))
+        context.get_mutable_abstract_state(self._log_index).set_value(BallLog())
+
+    def log(self, context: Context) -> BallLog:
+        """The mode and the events of the run in ``context`` (this system's context)."""
+        return context.get_abstract_state(self._log_index).get_value()
+
+    def events(self, context: Context) -> list[ContactEvent]:
+        return list(self.log(context).events)
+
+    # -- dynamics ---------------------------------------------------------------------
+
+    def _mode(self, context) -> BallMode:
+        return context.get_abstract_state(self._log_index).get_value().mode
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = self._mode(context)
+        if mode == BallMode.FLIGHT:
+            xdot = physics.ball_state_derivative(x, self._params)
+        else:
+            log = context.get_abstract_state(self._log_index).get_value()
+            xdot = self._contact_derivative(x, mode, log.slip_direction)[0]
+        derivatives.get_mutable_vector().SetFromVector(xdot)
+
+    def _CalcBallState(self, context, output):
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+    def _contact_derivative(
+        self, x: np.ndarray, mode: BallMode, slip_direction=(0.0, 0.0, 0.0)
+    ) -> tuple[np.ndarray, float]:
+        return self._table.derivative(x, mode, slip_direction)
+
+    def contact_derivative_reference(
+        self, x: np.ndarray, mode: BallMode, slip_direction=(0.0, 0.0, 0.0)
+    ) -> tuple[np.ndarray, float]:
+        """ẋ of a ball held on the table and its normal force per unit mass: see
+        :meth:`drake_tt.sim.contact.TableContact.derivative_reference`."""
+        return self._table.derivative_reference(x, mode, slip_direction)
+
+    def DoGetWitnessFunctions(self, context):
+        witnesses = self._witnesses[self._mode(context)]
+        if self._racket_port.HasValue(context):
+            return witnesses + [self._racket_witness]
+        return witnesses
+
+    # -- guards -----------------------------------------------------------------------
+
+    @staticmethod
+    def _state(context) -> np.ndarray:
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def _TableGuard(self, context) -> float:
+        # Triggers when the ball's surface meets the table top: |p − top| = r.
+        return self._table.gap(self._state(context)[0:3])
+
+    def _NetGuard(self, context) -> float:
+        return self._net_box.signed_distance(self._state(context)[0:3]) - self._radius
+
+    def _FloorGuard(self, context) -> float:
+        # Triggers when p_z − r = z_floor.
+        return self._state(context)[2] - self._radius - self._params.geometry.floor_height
+
+    def _RacketGuard(self, context) -> float:
+        racket = RacketState.from_vector(self._racket_port.Eval(context))
+        p = self._state(context)[0:3]
+        distance, _, _ = disc_distance(
+            p, racket.position, racket.normal, self._params.racket.radius
+        )
+        return distance - self._radius
+
+    def _LeaveGuard(self, context) -> float:
+        log = self.log(context)
+        return self._contact_derivative(self._state(context), log.mode, log.slip_direction)[1]
+
+    def _RollingGuard(self, context) -> float:
+        x = self._state(context)
+        n = self._table.contact(x[0:3]).normal
+        slip = x[3:6] - self._radius * np.cross(x[6:9], n)
+        return float(slip @ np.asarray(self.log(context).slip_direction))
+
+    def _RestGuard(self, context) -> float:
+        return float(np.linalg.norm(self._state(context)[3:6])) - REST_SPEED
+
+    # -- reset maps ---------------------------------------------------------------------
+
+    def _write(self, state: State, x: np.ndarray, log: BallLog):
+        state.get_mutable_continuous_state().SetFromVector(x)
+        state.get_mutable_abstract_state(self._log_index).set_value(log)
+        if log.events and log.events[-1].kind in END_KINDS:
+            return EventStatus.ReachedTermination(self, f"the ball ended by {log.events[-1].kind}")
+        return EventStatus.Succeeded()
+
+    def _Initialize(self, context, state: State):
+        """A ball that starts touching the table bounces at t = 0 (when it moves into it)
+        or starts on it (sliding, rolling or at rest)."""
+        x = self._state(context)
+        log = self.log(context)
+        if self._table.gap(x[0:3]) > TOUCHING:
+            return EventStatus.DidNothing()
+        x_after, log = self._table.settle(context.get_time(), x, log)
+        return self._write(state, x_after, log)
+
+    def _OnTable(self, context, event, state: State):
+        x_after, log = self._table.settle(
+            context.get_time(), self._state(context), self.log(context)
+        )
+        return self._write(state, x_after, log)
+
+    def _OnRacket(self, context, event, state: State):
+        x = self._state(context)
+        p, v, w = x[0:3], x[3:6], x[6:9]
+        racket = RacketState.from_vector(self._racket_port.Eval(context))
+        normal = racket.normal
+        _, d_n, rho = disc_distance(p, racket.position, normal, self._params.racket.radius)
+        if rho <= self._params.racket.radius:
+            detail = "front" if d_n >= 0.0 else "back"
+            # The back face is the front face turned half a turn about the racket's x axis.
+            flip = np.diag([1.0, -1.0, -1.0]) if d_n < 0.0 else np.eye(3)
+            R_WC = racket.rotation @ flip
+        else:
+            detail = "rim"
+            offset = p - racket.position
+            in_plane = offset - (offset @ normal) * normal
+            rim_point = racket.position + self._params.racket.radius * in_plane / rho
+            R_WC = physics.frame_from_normal(p - rim_point)
+        contact_point = p - self._radius * R_WC[:, 2]
+        v_after, w_after = physics.racket_bounce(
+            v, w, R_WC, racket.point_velocity(contact_point), self._params
+        )
+        log = self.log(context)
+        event_ = contact_event(
+            EventKind.RACKET, context.get_time(), p, v, v_after, w, w_after, detail
+        )
+        log = BallLog(BallMode.FLIGHT, (0.0, 0.0, 0.0), log.events + (event_,))
+        x_after = np.concatenate([p, v_after, w_after])
+        # A ball struck while on (or against) the table: resolve that contact at once.
+        if self._table.gap(p) <= TOUCHING:
+            x_after, log = self._table.settle(context.get_time(), x_after, log)
+        return self._write(state, x_after, log)
+
+    def _OnLeave(self, context, event, state: State):
+        x = self._state(context)
+        p, v, w = x[0:3], x[3:6], x[6:9]
+        contact = self._table.contact(p)
+        n = contact.normal
+        p_after = contact.point + (self._radius + LIFT_GAP) * n
+        v_after = v - min(float(v @ n), 0.0) * n
+        on_edge = bool(np.any(np.isclose(contact.point[0:2], self._table_lo[0:2]))) or bool(
+            np.any(np.isclose(contact.point[0:2], self._table_hi[0:2]))
+        )
+        detail = "edge" if on_edge or n[2] <= 1.0 - 1e-9 else "lift"
+        log = self.log(context)
+        event_ = contact_event(EventKind.LEAVE, context.get_time(), p, v, v_after, w, w, detail)
+        log = BallLog(BallMode.FLIGHT, (0.0, 0.0, 0.0), log.events + (event_,))
+        return self._write(state, np.concatenate([p_after, v_after, w]), log)
+
+    def _OnRolling(self, context, event, state: State):
+        x = self._state(context)
+        p, v, w = x[0:3], x[3:6], x[6:9]
+        n = self._table.contact(p).normal
+        v_after, w_after = self._table.roll(n, v, w)
+        log = self.log(context)
+        events = [
+            contact_event(EventKind.ROLL, context.get_time(), p, v, v_after, w, w_after, "rolling")
+        ]
+        if self._table.at_rest(n, v_after):
+            events.append(
+                contact_event(
+                    EventKind.REST, context.get_time(), p, v_after, v_after, w_after, w_after
+                )
+            )
+        log = BallLog(BallMode.ROLLING, (0.0, 0.0, 0.0), log.events + tuple(events))
+        return self._write(state, np.concatenate([p, v_after, w_after]), log)
+
+    def _OnRest(self, context, event, state: State):
+        x = self._state(context)
+        p, v, w = x[0:3], x[3:6], x[6:9]
+        if self._table.contact(p).normal[2] <= 1.0 - 1e-9:
+            return EventStatus.DidNothing()  # slow while pivoting on an edge: it still falls
+        log = self.log(context)
+        event_ = contact_event(EventKind.REST, context.get_time(), p, v, v, w, w)
+        return self._write(state, x, replace(log, events=log.events + (event_,)))
+
+    def _OnNet(self, context, event, state: State):
+        return self._end(context, state, EventKind.NET)
+
+    def _OnFloor(self, context, event, state: State):
+        return self._end(context, state, EventKind.FLOOR)
+
+    def _end(self, context, state, kind: EventKind):
+        x = self._state(context)
+        p, v, w = x[0:3], x[3:6], x[6:9]
+        log = self.log(context)
+        log = replace(
+            log, events=log.events + (contact_event(kind, context.get_time(), p, v, v, w, w),)
+        )
+        return self._write(state, x, log)
