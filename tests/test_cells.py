@@ -2,6 +2,7 @@
 bad cells are one-line errors; the models agree with the one source of geometry."""
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -14,6 +15,8 @@ from drake_tt.robot.cell import CellError, load_cell, models_dir, shipped_cells
 from drake_tt.robot.scene import ArmKinematics
 
 SHIFTED = Path(__file__).resolve().parent / "cells" / "kr6_shifted.yaml"
+PLAN = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5", "--target", "0.9,-0.3",
+        "--time", "0.45"]  # fmt: skip
 
 
 def test_the_default_cell_is_kr6_and_ships():
@@ -56,8 +59,8 @@ def test_a_second_cell_plans_simulates_and_replays(tmp_path):
     [
         ("name: x\narm_model: nowhere.urdf\nracket_model: racket.urdf\ntable_model: table.urdf\n",
          "arm_model"),
-        ("name: [1, 2]\n", "not a valid cell"),
-        ("bogus: 3\n", "not a valid cell"),
+        ("name: [1, 2]\n", "name must be a string"),
+        ("bogus: 3\n", "unknown field 'bogus'"),
     ],
 )  # fmt: skip
 def test_bad_cells_are_one_line_errors(tmp_path, capsys, text, needle):
@@ -68,6 +71,61 @@ def test_bad_cells_are_one_line_errors(tmp_path, capsys, text, needle):
     code = main(["simulate", "--position", "1,0,0.3", "--velocity", "-4,0,1", "--cell", str(path)])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--cell" in err
+
+
+KR6 = Path(__file__).resolve().parents[1] / "drake_tt" / "robot" / "cells" / "kr6.yaml"
+BROKEN_URDF = '<robot name="x"><link name="a"></robot>\n'
+NO_JOINTS_URDF = (
+    '<robot name="a"><link name="base_link"/><link name="tool0"/><joint name="j" '
+    'type="fixed"><parent link="base_link"/><child link="tool0"/></joint></robot>\n'
+)
+
+
+@pytest.mark.parametrize(
+    "old, new, needle",
+    [
+        ("max_racket_speed: 6.0", "max_racket_speed: fast", "max_racket_speed must be a number"),
+        ("pedestal_width: 0.35", "pedestal_width: [1]", "pedestal_width must be a number"),
+        ("home_q: [-0.3532,", "home_q: [a,", "home_q must be a list of numbers"),
+        ("gains: {kp: 900.0,", "gains: {kp: hard,", "gains.kp must be a number"),
+        ("gains: {kp: 900.0, kd: 60.0, ki: 0.0}", "gains: 5", "gains must be a mapping"),
+        ("  - {x: [-1.85, -1.55],", "  - {x: 1,", "retry_volumes[0].x must be a list"),
+        ("name: kr6", "name: [kr6", "not valid YAML"),
+        ("racket_frame: racket", "racket_frame: blade", "racket_frame 'blade' is not a frame"),
+        ("flange_frame: tool0", "flange_frame: tool9", "flange_frame 'tool9' is not a frame"),
+        ("arm_model: kr6_arm.urdf", "arm_model: table.urdf", "base_frame 'base_link' is not a"),
+        ("arm_model: kr6_arm.urdf", "arm_model: nojoint.urdf", "arm_model 'nojoint.urdf' has no"),
+        ("arm_model: kr6_arm.urdf", "arm_model: broken.urdf", "arm_model 'broken.urdf' does not"),
+        ("kp: 900.0", "kp: .nan", "gains must be finite"),
+        ("kd: 60.0", "kd: .inf", "gains must be finite"),
+        ("home_q: [-0.3532,", "home_q: [-5.3532,", "home_q[0] = -5.3532 is outside joint_a1"),
+        ("home_q: [-0.3532,", "home_q: [.nan,", "home_q must be finite"),
+        ("base_position: [-2.2,", "base_position: [1e300,", "base_position [1e+300"),
+        ("z: [0.0, 0.60]", "z: [0.0, 1e300]", "hitting_volume.z"),
+        ("pedestal_width: 0.35", "pedestal_width: -1", "pedestal_width -1.0 is outside"),
+    ],
+)  # fmt: skip
+def test_every_bad_field_is_one_line_naming_it_and_the_file(tmp_path, capsys, old, new, needle):
+    text = KR6.read_text()
+    assert old in text
+    path = tmp_path / "cell.yaml"
+    path.write_text(text.replace(old, new, 1))
+    (tmp_path / "broken.urdf").write_text(BROKEN_URDF)
+    (tmp_path / "nojoint.urdf").write_text(NO_JOINTS_URDF)
+    with pytest.raises(CellError, match=re.escape(needle)):
+        load_cell(str(path))
+    code = main(["plan", *PLAN, "--cell", str(path)])
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and out == "", err
+    assert lines[0].startswith(f"drake-tt: error: --cell {path}: ") and needle in lines[0]
+
+
+def test_the_shipped_cells_pass_the_model_checks():
+    from drake_tt.robot.cell import check_models
+
+    for name in shipped_cells():
+        check_models(load_cell(name))
 
 
 def test_unknown_cell_name_lists_the_shipped_ones(capsys):

@@ -13,6 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from drake_tt.core.params import MAX_DISTANCE
+
+__all__ = ["MAX_DISTANCE"]  # the commands import it from here
+
 
 class UsageError(Exception):
     """Bad command-line input; the message is one line naming the argument."""
@@ -64,10 +68,6 @@ def number(upper: float, zero_allowed: bool = False):
 
     return parse
 
-
-# Positions farther than this from the table's centre are not a table-tennis scene (and
-# would overflow the distance computations near 1e154 m).
-MAX_DISTANCE = 100.0  # m
 
 # A value such as "-4,0,3" would be taken for an option; glue it to its flag instead.
 NEGATIVE_VALUE = re.compile(r"^-[\d.]")

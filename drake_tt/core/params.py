@@ -114,6 +114,12 @@ class RacketParams:
     radius: float = 0.075  # m
 
 
+# Positions farther than this from the table's centre are not a table-tennis scene (and
+# would overflow the distance computations near 1e154 m): the bound of a ball's, a racket's
+# and a robot cell's positions.
+MAX_DISTANCE = 100.0  # m
+
+
 @dataclass(frozen=True)
 class TableGeometry:
     """Table, net and floor in the world frame W (ITTF Handbook 2.1, 2.2)."""

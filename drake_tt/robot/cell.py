@@ -11,15 +11,20 @@ at run time.)
 """
 
 import copy
+import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
+
+from drake_tt.core.params import MAX_DISTANCE
 
 DEFAULT_CELL = "kr6"
 
@@ -100,6 +105,11 @@ class RobotCell:
     gains: TrackingGains = field(default_factory=TrackingGains)
     source: str = ""  # where it was loaded from (set by load_cell)
 
+    @property
+    def label(self) -> str:
+        """How messages name the cell: its file, else its name."""
+        return self.source or self.name
+
     def model_path(self, file_name: str) -> Path:
         """A model file of the cell: next to its YAML file first, then drake_tt's."""
         if self.source:
@@ -164,28 +174,116 @@ def cell_path(name_or_file: str) -> Path:
 
 def load_cell(name_or_file: str | None = None) -> RobotCell:
     """Loads a cell by its shipped name (default ``kr6``) or from a YAML file; each file
-    is parsed once per process, and every call gets its own copy."""
-    path = cell_path(name_or_file or DEFAULT_CELL)
+    is parsed once per process, and every call gets its own copy.
+
+    A cell from a file is checked in full when it loads: its fields' types and ranges
+    (:func:`validate_cell`), then its models — every URDF parses, every frame it names
+    exists, its ready pose lies within the joint limits (:func:`check_models`). The shipped
+    cells pass the same checks in the test suite; loading them skips the model checks,
+    which would cost a command that needs no plant the import of Drake's multibody."""
+    name = name_or_file or DEFAULT_CELL
+    path = cell_path(name)
     if not path.is_file():
-        raise CellError(f"--cell: no such file {str(path)!r}")
-    return copy.deepcopy(_load_cached(str(path.resolve())))
+        what = "a directory" if path.is_dir() else "no such file"
+        raise CellError(f"--cell: {str(path)!r}: {what}")
+    shipped = path.resolve().parent == _shipped_folder().resolve()
+    return copy.deepcopy(_load_cached(str(path.resolve()), not shipped))
+
+
+def _shipped_folder() -> Path:
+    return Path(str(resources.files("drake_tt.robot.cells")))
 
 
 @lru_cache(maxsize=16)
-def _load_cached(path: str) -> RobotCell:
+def _load_cached(path: str, models: bool) -> RobotCell:
+    from pydrake.common.yaml import yaml_load_data
+
+    where = f"--cell {path}"
     try:
-        cell = yaml_load_typed(schema=RobotCell, filename=path)
-    except (RuntimeError, UnicodeDecodeError, OSError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CellError(f"--cell: {path} is not a valid cell: {first}") from None
+        text = Path(path).read_text()
+    except UnicodeDecodeError:
+        raise CellError(f"{where}: not a text (YAML) file") from None
+    except OSError as err:
+        raise CellError(f"{where}: cannot read it: {err.strerror}") from None
+    try:
+        data = yaml_load_data(text)
+    except yaml.YAMLError as err:
+        raise CellError(f"{where}: not valid YAML: {_yaml_problem(err)}") from None
+    if not isinstance(data, dict):
+        got = "nothing" if data is None else repr(data)[:60]
+        raise CellError(f"{where}: must be a mapping of cell fields (name: ..., ...), got {got}")
+    try:
+        cell = yaml_load_typed(schema=RobotCell, data=text)
+    except Exception as err:  # Drake's loader raises RuntimeError, ValueError, TypeError, ...
+        problem = _field_problem(RobotCell, data) or _first_line(err)
+        raise CellError(f"{where}: {problem}") from None
     cell.source = path
     validate_cell(cell)
+    if models:
+        check_models(cell)
     return cell
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    problem = getattr(err, "problem", None) or _first_line(err)
+    mark = getattr(err, "problem_mark", None)
+    return f"{problem} (line {mark.line + 1}, column {mark.column + 1})" if mark else problem
+
+
+def _describe(kind) -> str:
+    """A field's type in words."""
+    words = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
+    if typing.get_origin(kind) is list:
+        (item,) = typing.get_args(kind)
+        inner = words.get(item, getattr(item, "__name__", str(item)))
+        return f"a list of {inner.removeprefix('a ').removeprefix('an ')}s"
+    if dataclasses.is_dataclass(kind):
+        return f"a mapping of {', '.join(f.name for f in dataclasses.fields(kind))}"
+    return words.get(kind, getattr(kind, "__name__", str(kind)))
+
+
+def _field_problem(schema, data, prefix: str = "") -> str | None:
+    """The first field of ``data`` (YAML loaded as plain data) that Drake's typed loading of
+    ``schema`` refuses, in words naming the field; None when no single field is to blame."""
+    if not isinstance(data, dict):
+        return f"{prefix.rstrip('.')} must be {_describe(schema)}, got {data!r}"
+    kinds = {f.name: f.type for f in dataclasses.fields(schema)}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if key not in kinds:
+            return f"unknown field {name!r} (fields: {', '.join(kinds)})"
+        kind = kinds[key]
+        if dataclasses.is_dataclass(kind):
+            problem = _field_problem(kind, value, name + ".")
+        elif typing.get_origin(kind) is list and dataclasses.is_dataclass(typing.get_args(kind)[0]):
+            if not isinstance(value, list):
+                return (
+                    f"{name} must be a list of {typing.get_args(kind)[0].__name__}, got {value!r}"
+                )
+            (item,) = typing.get_args(kind)
+            problem = next(
+                (p for i, v in enumerate(value) if (p := _field_problem(item, v, f"{name}[{i}]."))),
+                None,
+            )
+        else:
+            try:
+                yaml_load_typed(schema=schema, data=yaml.safe_dump({key: value}))
+                problem = None
+            except Exception:
+                problem = f"{name} must be {_describe(kind)}, got {value!r}"
+        if problem:
+            return problem
+    return None
 
 
 def validate_cell(cell: RobotCell) -> None:
     """Raises :class:`CellError` for a cell whose fields cannot describe a robot."""
-    where = f"--cell {cell.source or cell.name}"
+    where = f"--cell {cell.label}"
     for key in ("arm_model", "racket_model", "table_model", "rail_model"):
         name = getattr(cell, key)
         if key == "rail_model" and not name:
@@ -196,13 +294,102 @@ def validate_cell(cell: RobotCell) -> None:
         values = getattr(cell, key)
         if len(values) != size or not all(math.isfinite(v) for v in values):
             raise CellError(f"{where}: {key} must be {size} finite numbers, got {values}")
+    if math.hypot(*cell.base_position) > MAX_DISTANCE:
+        raise CellError(
+            f"{where}: base_position {cell.base_position} m is more than {MAX_DISTANCE:g} m "
+            "from the table's centre"
+        )
+    for key in ("pedestal_width", "pedestal_length"):
+        value = getattr(cell, key)
+        if not (math.isfinite(value) and 0.0 <= value <= MAX_DISTANCE):
+            raise CellError(f"{where}: {key} {value} is outside [0, {MAX_DISTANCE:g}] m")
     for i, volume in enumerate([cell.hitting_volume, *cell.retry_volumes]):
         for axis in "xyz":
             lo_hi = getattr(volume, axis)
+            what = "hitting_volume" if i == 0 else f"retry_volumes[{i - 1}]"
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
-                what = "hitting_volume" if i == 0 else f"retry_volumes[{i - 1}]"
                 raise CellError(f"{where}: {what}.{axis} must be [low, high], got {lo_hi}")
+            if not all(abs(v) <= MAX_DISTANCE for v in lo_hi):
+                raise CellError(
+                    f"{where}: {what}.{axis} {lo_hi} m reaches beyond {MAX_DISTANCE:g} m "
+                    "of the table's centre"
+                )
+    if not all(math.isfinite(v) for v in cell.home_q):
+        raise CellError(f"{where}: home_q must be finite angles, got {cell.home_q}")
     if not (0.0 < cell.max_racket_speed <= 15.0):
         raise CellError(f"{where}: max_racket_speed {cell.max_racket_speed} is outside (0, 15] m/s")
-    if min(cell.gains.kp, cell.gains.kd) <= 0.0 or cell.gains.ki < 0.0:
-        raise CellError(f"{where}: gains must be kp > 0, kd > 0, ki >= 0, got {cell.gains}")
+    gains = cell.gains
+    finite = all(math.isfinite(v) for v in (gains.kp, gains.kd, gains.ki))
+    if not finite or min(gains.kp, gains.kd) <= 0.0 or gains.ki < 0.0:
+        raise CellError(
+            f"{where}: gains must be finite with kp > 0, kd > 0, ki >= 0, "
+            f"got kp {gains.kp}, kd {gains.kd}, ki {gains.ki}"
+        )
+
+
+# The frames a cell names, and the model (field) each must belong to.
+_FRAMES = (
+    ("base_frame", "arm_model"),
+    ("flange_frame", "arm_model"),
+    ("racket_handle_frame", "racket_model"),
+    ("racket_frame", "racket_model"),
+    ("rail_frame", "rail_model"),
+    ("carriage_frame", "rail_model"),
+)
+
+
+def check_models(cell: RobotCell) -> None:
+    """Raises :class:`CellError` naming the field when the cell's models do not make a
+    robot: a URDF that does not parse, a frame it names that its model lacks, an arm
+    without joints, a ready pose of the wrong length or outside the joint limits."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    where = f"--cell {cell.label}"
+    plant = MultibodyPlant(time_step=0.0)
+    parser = Parser(plant)
+    parser.SetAutoRenaming(True)  # two fields naming one file: the frame checks tell
+    parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
+    instances = {}
+    for key in ("rail_model", "arm_model", "racket_model", "table_model"):
+        name = getattr(cell, key)
+        if not name:
+            continue
+        try:
+            models = parser.AddModels(str(cell.model_path(name)))
+        except Exception as err:  # Drake's parser raises RuntimeError (and a few others)
+            raise CellError(f"{where}: {key} {name!r} does not parse: {_first_line(err)}") from None
+        if len(models) != 1:
+            raise CellError(f"{where}: {key} {name!r} holds {len(models)} models, not one")
+        instances[key] = models[0]
+    required = [*_FRAMES, ("table", "table_model")]
+    for key, model in required:
+        frame = getattr(cell, key, key)
+        if model in instances and not plant.HasFrameNamed(frame, instances[model]):
+            instance = instances[model]
+            known = sorted(
+                {plant.get_frame(i).name() for i in plant.GetFrameIndices(instance)} - {""}
+            )
+            field_name = key if hasattr(cell, key) else f"frame {key!r} of table_model"
+            raise CellError(
+                f"{where}: {field_name} {frame!r} is not a frame of {model} "
+                f"{getattr(cell, model)!r} (its frames: {', '.join(known[:12])})"
+            )
+    arm = instances["arm_model"]
+    if not any(plant.get_joint(i).num_positions() == 1 for i in plant.GetJointIndices(arm)):
+        raise CellError(f"{where}: arm_model {cell.arm_model!r} has no joints: not an arm")
+    from drake_tt.robot.scene import ArmKinematics
+
+    try:
+        kinematics = ArmKinematics(cell)
+    except CellError as err:
+        raise CellError(f"{where}: {str(err).split(': ', 1)[-1]}") from None
+    except Exception as err:  # a model Drake cannot weld or finalise
+        raise CellError(f"{where}: its models do not make one robot: {_first_line(err)}") from None
+    lower, upper = kinematics.position_lower, kinematics.position_upper
+    for i, (q, lo, hi) in enumerate(zip(cell.home_q, lower, upper, strict=True)):
+        if not lo <= q <= hi:
+            raise CellError(
+                f"{where}: home_q[{i}] = {q:g} is outside {kinematics.joint_names[i]}'s "
+                f"limits [{lo:.4g}, {hi:.4g}]"
+            )
