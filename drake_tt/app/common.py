@@ -237,14 +237,15 @@ def write_json(destination: str, payload: dict[str, Any]) -> None:
 
 
 def check_target(target: np.ndarray, params) -> None:
-    """The target must be a point of the opponent's half: 0 < x < L/2, |y| < W/2."""
-    g = params.geometry
-    x, y = float(target[0]), float(target[1])
-    if not (0.0 < x < g.half_length and abs(y) < g.half_width):
-        raise UsageError(
-            f"--target: ({x:g}, {y:g}) m is not on the opponent's half "
-            f"(0 < x < {g.half_length:g} m, |y| < {g.half_width:g} m)"
-        )
+    """The target must be a point of the opponent's half (the one check of
+    :func:`drake_tt.core.geometry.check_target`), mapped to ``--target``."""
+    from drake_tt.core.geometry import check_target as check
+
+    try:
+        check(target, params.geometry)
+    except ValueError as err:
+        message = str(err)
+        raise UsageError(f"--target: {message.removeprefix('target ')}") from None
 
 
 def write_text(destination: str, text: str) -> None:

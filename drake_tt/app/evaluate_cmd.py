@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 import numpy as np
 
@@ -25,8 +27,9 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--data",
         required=True,
-        metavar="FILE",
-        help="shots: a JSON file in the layout of data/deepmind_rallies.json",
+        metavar="FILE|SET",
+        help="shots: a shipped set by name (rallies, serves) or a JSON file in the layout of "
+        "data/deepmind_rallies.json",
     )
     parser.add_argument(
         "--sample",
@@ -35,7 +38,9 @@ def add_parser(sub) -> None:
         metavar="N",
         help="a seeded sample of N shots (default: all)",
     )
-    parser.add_argument("--seed", type=int, default=2025, help="the sample's seed")
+    parser.add_argument(
+        "--seed", type=int, default=2025, help="the sample's seed, in [0, 2^63 - 1] (default 2025)"
+    )
     parser.add_argument(
         "--target",
         type=common.vector(2),
@@ -70,18 +75,38 @@ def add_parser(sub) -> None:
     common.add_params(parser)
 
 
+# The flag of each EvaluateConfig field, for the library's errors.
+FLAGS = {
+    "data": "--data",
+    "out": "--out",
+    "sample": "--sample",
+    "seed": "--seed",
+    "cell": "--cell",
+    "target": "--target",
+    "flight_time": "--time",
+    "noise_m": "--noise-mm",
+    "params": "--params",
+    "workers": "--workers",
+    "address": "--address",
+    "retries": "--retries",
+}
+
+
 def run(args: argparse.Namespace) -> int:
-    import os
-
     from drake_tt.core.params import load_params
+    from drake_tt.evaluation.real_shots import MAX_SEED, SETS
 
-    load_params(args.params)  # a bad file is one line here, not in every worker
+    params = load_params(args.params)  # a bad file is one line here, not in every worker
     load_cell(args.cell)
-    if not os.path.isfile(args.data):
-        raise UsageError(f"--data: no such file {args.data!r}")
+    common.check_target(args.target, params)
+    if args.data not in SETS and not os.path.isfile(args.data):
+        raise UsageError(
+            f"--data: {args.data!r} is neither a file nor a shipped set ({', '.join(SETS)})"
+        )
     for name, value, lo, hi in (
         ("--workers", args.workers, 1, 512),
         ("--retries", args.retries, 0, 20),
+        ("--seed", args.seed, 0, MAX_SEED),
     ):
         if not lo <= value <= hi:
             raise UsageError(f"{name} {value} is outside [{lo}, {hi}]")
@@ -93,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         import ray  # noqa: F401
     except ImportError:
         raise UsageError("evaluate needs Ray: pip install 'drake_tt[cluster]'") from None
-    from drake_tt.evaluation.evaluate import EvaluateConfig, evaluate
+    from drake_tt.evaluation.evaluate import EvaluateConfig, EvaluateError, evaluate
 
     config = EvaluateConfig(
         data=args.data, out=args.out, sample=args.sample, seed=args.seed,
@@ -101,12 +126,26 @@ def run(args: argparse.Namespace) -> int:
         flight_time=args.time, noise_m=args.noise_mm * 1e-3, params=args.params,
         workers=args.workers, address=args.address, retries=args.retries,
     )  # fmt: skip
-    summary = evaluate(config, progress=not args.no_progress)
+    try:
+        summary = evaluate(config, progress=not args.no_progress)
+    except EvaluateError as err:
+        flag = FLAGS.get(err.parameter, err.parameter)
+        raise UsageError(f"{flag}: {err.detail}") from None
     rate = summary["legal_rate_playable"]
+    wrote = f"{args.out}/summary.json" + (" and summary.png" if summary["plot"] else "")
     print(
         f"evaluate: {summary['shots']} shots in {args.out}/results.jsonl ({summary['played_now']} "
         f"played now, {summary['errors']} errors); legal returns {summary['legal']} "
-        f"({'-' if rate is None else f'{rate:.1%}'} of the playable); "
-        f"wrote {args.out}/summary.json and summary.png"
+        f"({'-' if rate is None else f'{rate:.1%}'} of the playable); wrote {wrote}"
     )
-    return 130 if summary.get("interrupted") else 0
+    if summary.get("interrupted"):
+        return 130
+    every = summary["shots"] > 0 and summary["errors"] == summary["shots"]
+    if every or (summary["played_now"] and summary["errors_now"] == summary["played_now"]):
+        print(
+            f"drake-tt: error: every shot played failed with an error (first reason: "
+            f"{next(iter(summary['failure_reasons']), '?')}); see {args.out}/results.jsonl",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

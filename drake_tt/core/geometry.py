@@ -79,3 +79,22 @@ def disc_distance(
 def is_over_table(p: np.ndarray, geometry: TableGeometry) -> bool:
     """Whether the point's (x, y) lies on the playing surface (lines included)."""
     return abs(p[0]) <= geometry.half_length and abs(p[1]) <= geometry.half_width
+
+
+def check_target(target, geometry: TableGeometry) -> np.ndarray:
+    """The landing target as a finite (x, y) point strictly inside the opponent's half
+    (0 < x < L/2, |y| < W/2); raises ValueError naming ``target`` otherwise. The one
+    target check of every command and library entry."""
+    try:
+        point = np.asarray(target, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"target {target!r} is not a pair of numbers (x, y) in m") from None
+    if point.size != 2 or not np.all(np.isfinite(point)):
+        raise ValueError(f"target {point.tolist()} is not a finite pair of numbers (x, y) in m")
+    x, y = float(point[0]), float(point[1])
+    if not (0.0 < x < geometry.half_length and abs(y) < geometry.half_width):
+        raise ValueError(
+            f"target ({x:g}, {y:g}) m is not on the opponent's half "
+            f"(0 < x < {geometry.half_length:g} m, |y| < {geometry.half_width:g} m)"
+        )
+    return point

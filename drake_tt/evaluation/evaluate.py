@@ -1,36 +1,73 @@
 """``drake-tt evaluate``: plan and play many real shots in closed loop on Ray — a local Ray
 started by the command (``--workers``) or an existing cluster (``--address``).
 
-Each Ray actor builds its cell, plant and programs once and plays many shots. Results
-stream to ``DIR/results.jsonl``, one line per shot, written as they come; a re-run with
-the same ``--out`` skips the shots already there. A worker that dies mid-shot is
-restarted and the shot retried (``--retries`` times), then recorded as ``error`` with the
-reason; Ctrl-C leaves only whole lines. ``DIR/summary.json`` and ``DIR/summary.png`` come
-at the end. :func:`shot_outcome` is the one implementation of "play one shot", also used
-by the benchmark's real-shot part. Ray is needed by this command only
+Each Ray actor builds its cell, plant and programs once and plays many shots; the driver
+builds them once first, so a cell the workers could not build is refused before Ray
+starts. Results stream to ``DIR/results.jsonl``, one line per shot, written as they
+come. ``DIR/settings.json`` records what the run plays (data file and its SHA-256,
+sample, seed, cell, target, flight time, camera noise, parameters) and a hash of them;
+every line carries that hash. A re-run with the same ``--out`` and the same settings
+skips the shots already there (shots recorded as ``error`` are played again); with other
+settings it refuses and changes nothing. A line that is not a result is skipped and
+reported, never cut. A worker that dies mid-shot is restarted and the shot retried
+(``--retries`` times), then recorded as ``error`` with the reason; Ctrl-C leaves only
+whole lines. ``DIR/summary.json`` and ``DIR/summary.png`` come at the end.
+:func:`shot_outcome` is the one implementation of "play one shot", also used by the
+benchmark's real-shot part. Ray is needed by this command only
 (``pip install drake_tt[cluster]``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
+import math
 import os
+import re
 import socket
+import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from drake_tt.core.params import Params, load_params
-from drake_tt.evaluation.real_shots import load_shots
+from drake_tt.evaluation.real_shots import read_shot_file, resolve_data, sample_shots
 
 CRASH_HOOK = "DRAKE_TT_EVALUATE_CRASH"  # tests: "id[:marker],..." makes a worker die
+RESULTS_FILE = "results.jsonl"
+SETTINGS_FILE = "settings.json"
+# The settings a run's results depend on, compared in this order on a re-run; each is
+# named by the EvaluateConfig field (the parameter) it comes from.
+COMPARED_SETTINGS = {
+    "data_sha256": "data",
+    "sample": "sample",
+    "seed": "seed",
+    "cell_sha256": "cell",
+    "target": "target",
+    "flight_time_s": "flight_time",
+    "noise_m": "noise_m",
+    "params_sha256": "params",
+}
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+CONNECT_TIMEOUT_S = 5.0  # for the cluster's address, before Ray is asked to join it
+
+
+class EvaluateError(ValueError):
+    """A setting of the evaluation cannot be used; ``parameter`` names the
+    :class:`EvaluateConfig` field."""
+
+    def __init__(self, parameter: str, detail: str):
+        super().__init__(f"{parameter}: {detail}")
+        self.parameter, self.detail = parameter, detail
 
 
 @dataclass(frozen=True)
 class EvaluateConfig:
-    data: str
+    data: str  # a data file, or a shipped set's name ("rallies", "serves")
     out: str
     sample: int | None = None
     seed: int = 2025
@@ -47,8 +84,12 @@ class EvaluateConfig:
 def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m=0.0, seed=0):
     """One shot planned and played in closed loop: perfect information (``plan_rally``)
     when ``noise_m`` is 0, else the player loop with a camera of that σ. A dict of plain
-    values (the JSONL line's outcome)."""
-    from drake_tt.planning.ball_program import BallRequest
+    values (the JSONL line's outcome).
+
+    In both modes the incoming ball is classified by the same perfect-information ball
+    plan: a ball that misses the table (``incoming_invalid``) or that the arm cannot
+    meet (``out_of_reach``) is recorded as such and not played."""
+    from drake_tt.planning.ball_program import BallRequest, PlannerOptions, plan_ball
 
     state = np.asarray(state, dtype=float)
     target = np.asarray(target, dtype=float)
@@ -57,11 +98,31 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
         from drake_tt.control.player import play
         from drake_tt.perception.camera import CameraConfig
 
+        request = BallRequest(state, target, flight_time)
+        ball = plan_ball(request, params, PlannerOptions.for_cell(kinematics.cell))
+        incoming_invalid = ball.hit is None and not ball.out_of_reach
+        if incoming_invalid or ball.out_of_reach:
+            return {
+                "status": str(ball.status),
+                "ball_status": str(ball.status),
+                "reason": ball.message,
+                "out_of_reach": bool(ball.out_of_reach),
+                "incoming_invalid": incoming_invalid,
+                "legal": False,
+                "landing": None,
+                "target_error_m": None,
+                "spin_error_at_hit": None,
+                "ball_s": ball.solve_time_s,
+                "arm_s": None,
+                "volume_retries": 0,
+                "wall_s": time.perf_counter() - started,
+            }
         result = play(state, target, flight_time, params, kinematics.cell,
                       camera=CameraConfig(noise_m=noise_m, seed=seed))  # fmt: skip
         landing = result.landing
         return {
             "status": "legal" if result.ok else "not_returned",
+            "ball_status": str(ball.status),
             "reason": result.message,
             "out_of_reach": False,
             "incoming_invalid": False,
@@ -69,9 +130,9 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
             "landing": None if landing is None else landing.position[0:2].tolist(),
             "target_error_m": result.landing_error_m,
             "spin_error_at_hit": result.spin_error_at_hit,
-            "ball_s": None,
+            "ball_s": ball.solve_time_s,
             "arm_s": None,
-            "retries": 0,
+            "volume_retries": 0,
             "wall_s": time.perf_counter() - started,
         }
     from drake_tt.control.rally import plan_rally
@@ -91,35 +152,74 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
         "target_error_m": None if landing is None else float(np.linalg.norm(landing - target)),
         "ball_s": rally.ball.solve_time_s,
         "arm_s": None if rally.arm is None else rally.arm.solve_time_s,
-        "retries": rally.retries,
+        "volume_retries": rally.retries,
         "wall_s": time.perf_counter() - started,
     }
+
+
+def volume_retries(row: dict) -> int:
+    """A line's ball re-plans with a smaller hitting volume (``volume_retries``; lines
+    written before it was named so hold it as ``retries``)."""
+    value = row.get("volume_retries", row.get("retries", 0))
+    return int(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0
+
+
+def _first_line(text: str) -> str:
+    lines = [line.strip() for line in ANSI.sub("", text).splitlines() if line.strip()]
+    return lines[0] if lines else ""
+
+
+def _reason(err: BaseException) -> str:
+    """The real cause of a failed shot in one line: the worker's own exception (not Ray's
+    wrapper), without colour codes."""
+    cause = getattr(err, "cause", None)
+    if isinstance(cause, BaseException) and cause is not err:
+        err = cause
+    text = _first_line(str(err))
+    return (f"{type(err).__name__}: {text}" if text else type(err).__name__)[:300]
 
 
 class ShotWorker:
     """A Ray actor's body: the cell's models and programs built once, many shots played."""
 
-    def __init__(self, cell: str, params_file: str | None, target, flight_time, noise_m):
+    def __init__(self, cell: str, params_file: str | None, target, flight_time, noise_m,
+                 settings_row: dict | None = None, crash: str = ""):  # fmt: skip
         from drake_tt.robot.cell import load_cell
         from drake_tt.robot.scene import ArmKinematics
 
         self.kinematics = ArmKinematics(load_cell(cell))
         self.params = load_params(params_file)
         self.target, self.flight_time, self.noise_m = target, flight_time, noise_m
+        self.settings_row = dict(settings_row or {})
+        self.crash = crash
         self.name = f"{socket.gethostname()}:{os.getpid()}"
 
     def run(self, shot_id: int, state) -> dict:
-        _crash_if_asked(shot_id)
-        outcome = shot_outcome(self.kinematics, self.params, state, self.target,
-                               self.flight_time, self.noise_m, seed=shot_id)  # fmt: skip
-        return {"shot_id": shot_id, "incoming": list(map(float, state)), "worker": self.name,
-                **outcome}  # fmt: skip
+        _crash_if_asked(shot_id, self.crash)
+        row = {"shot_id": shot_id, "incoming": list(map(float, state)), "worker": self.name,
+               **self.settings_row}  # fmt: skip
+        try:
+            outcome = shot_outcome(self.kinematics, self.params, state, self.target,
+                                   self.flight_time, self.noise_m, seed=shot_id)  # fmt: skip
+        except Exception as err:  # the shot's own failure, recorded with its cause
+            outcome = _error_outcome(_reason(err))
+        return {**row, **outcome}
 
 
-def _crash_if_asked(shot_id: int) -> None:
+def _error_outcome(reason: str) -> dict:
+    return {
+        "status": "error",
+        "reason": reason,
+        "legal": False,
+        "out_of_reach": False,
+        "incoming_invalid": False,
+    }
+
+
+def _crash_if_asked(shot_id: int, spec: str) -> None:
     """The test hook: die (as a killed or out-of-memory worker would) on the listed shots;
     with a marker file only the first time."""
-    for item in filter(None, os.environ.get(CRASH_HOOK, "").split(",")):
+    for item in filter(None, spec.split(",")):
         wanted, _, marker = item.partition(":")
         if int(wanted) != shot_id:
             continue
@@ -130,73 +230,395 @@ def _crash_if_asked(shot_id: int) -> None:
         os._exit(1)
 
 
-def read_results(path: Path) -> list[dict]:
-    """The whole lines of a results file; a torn last line (a kill mid-write) is cut off
-    so that appending continues cleanly."""
+# Results file ------------------------------------------------------------------------
+
+
+def scan_results(path: Path) -> tuple[list[dict], list[tuple[int, str]]]:
+    """The result lines of a results file and the lines that are not results (line
+    number, why), which are skipped, never removed. Reads only."""
     if not path.exists():
-        return []
-    text = path.read_text()
+        return [], []
+    if not path.is_file():
+        raise EvaluateError("out", f"{str(path)!r} is not a regular file")
+    try:
+        text = path.read_bytes().decode("utf-8", errors="replace")
+    except OSError as err:
+        raise EvaluateError("out", f"cannot read {str(path)!r}: {err.strerror}") from None
+    rows, bad = [], []
     lines = text.split("\n")
-    rows, good = [], 0
-    for line in lines:
+    for number, line in enumerate(lines, start=1):
         if not line.strip():
-            good += len(line) + 1
             continue
         try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-        good += len(line) + 1
-    if good < len(text):
-        with open(path, "r+") as f:
-            f.truncate(min(good, len(text)))
-    return rows
+            row = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
+            torn = number == len(lines)  # no newline after it: cut by a kill mid-write
+            bad.append((number, "a torn last line" if torn else "not JSON"))
+            continue
+        if not isinstance(row, dict) or not _is_shot_id(row.get("shot_id")):
+            bad.append((number, "not a result line (no integer shot_id)"))
+        elif not isinstance(row.get("status"), str) or not isinstance(row.get("legal"), bool):
+            bad.append((number, "not a result line (no status or legal)"))
+        else:
+            rows.append(row)
+    return rows, bad
 
 
-def evaluate(config: EvaluateConfig, progress: bool = True) -> dict:
-    """Runs the evaluation (see the module docstring); returns the summary."""
+def _is_shot_id(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def read_results(path: Path) -> list[dict]:
+    """The result lines of a results file (see :func:`scan_results`)."""
+    return scan_results(Path(path))[0]
+
+
+def prepare_for_append(path: Path) -> None:
+    """Makes the file end with a newline before lines are appended: a torn last line
+    (not JSON, no newline: a kill mid-write) is cut off; any other last line keeps its
+    text and gets its newline."""
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if data.endswith(b"\n"):
+        return
+    start = data.rfind(b"\n") + 1
+    try:
+        json.loads(data[start:].decode("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+        with open(path, "r+b") as f:
+            f.truncate(start)
+        return
+    with open(path, "ab") as f:
+        f.write(b"\n")
+
+
+def finite_json(value, where: str = "", found: list[str] | None = None):
+    """``value`` with every NaN or infinity replaced by None; ``found`` collects where."""
+    if isinstance(value, float) and not math.isfinite(value):
+        if found is not None:
+            found.append(where or "value")
+        return None
+    if isinstance(value, (np.floating, np.integer)):
+        return finite_json(value.item(), where, found)
+    if isinstance(value, dict):
+        return {k: finite_json(v, f"{where}.{k}" if where else str(k), found)
+                for k, v in value.items()}  # fmt: skip
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [finite_json(v, f"{where}[{i}]", found) for i, v in enumerate(list(value))]
+    return value
+
+
+def dump_row(row: dict) -> str:
+    """One JSON line; a non-finite number is written as null and named in
+    ``non_finite`` (never as the invalid bare ``NaN``)."""
+    found: list[str] = []
+    clean = finite_json(row, found=found)
+    if found:
+        clean["non_finite"] = found
+    return json.dumps(clean, allow_nan=False)
+
+
+# Settings ----------------------------------------------------------------------------
+
+
+def _sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _sha256_of(obj) -> str:
+    return _sha256_bytes(json.dumps(obj, sort_keys=True, allow_nan=False).encode())
+
+
+def _cell_sha256(cell) -> str:
+    """The cell's YAML and the model files it names, by content."""
+    digest = hashlib.sha256()
+    digest.update(Path(cell.source).read_bytes() if cell.source else repr(cell).encode())
+    for key in ("arm_model", "racket_model", "table_model", "rail_model", "reach_map"):
+        name = getattr(cell, key, "")
+        if not name:
+            continue
+        path = cell.model_path(name)
+        digest.update(f"\n{key}={name}\n".encode())
+        if path.is_file():
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def run_settings(config: EvaluateConfig, data_file: Path, cell, params: Params) -> dict:
+    """What the run's results depend on: the compared settings (by content) and, for
+    people, where they came from."""
+    return {
+        "data": str(data_file),
+        "data_sha256": _sha256_bytes(data_file.read_bytes()),
+        "sample": config.sample,
+        "seed": config.seed,
+        "cell": config.cell,
+        "cell_sha256": _cell_sha256(cell),
+        "target": [float(v) for v in config.target],
+        "flight_time_s": float(config.flight_time),
+        "noise_m": float(config.noise_m),
+        "params": config.params,
+        "params_sha256": _sha256_of(dataclasses.asdict(params)),
+    }
+
+
+def settings_hash(settings: dict) -> str:
+    return _sha256_of({key: settings.get(key) for key in COMPARED_SETTINGS})
+
+
+def _shown(settings: dict, key: str) -> str:
+    name = {"data_sha256": "data", "cell_sha256": "cell", "params_sha256": "params"}.get(key)
+    value = settings.get(key)
+    if name is None:
+        return json.dumps(value)
+    label = settings.get(name)
+    label = "defaults" if label is None and name == "params" else label
+    return f"{label} (sha256 {str(value)[:12]})"
+
+
+def _check_settings(out: Path, settings: dict) -> bool:
+    """Refuses (naming the first differing setting) an OUT that holds another run;
+    True when OUT already holds this run's settings."""
+    path, results = out / SETTINGS_FILE, out / RESULTS_FILE
+    if not path.exists():
+        if results.exists() and results.is_file() and results.stat().st_size > 0:
+            raise EvaluateError(
+                "out",
+                f"{str(results)!r} has no {SETTINGS_FILE} beside it, so the settings its "
+                "lines were played with are unknown; give another --out",
+            )
+        return False
+    try:
+        stored = json.loads(path.read_text())["settings"]
+        if not isinstance(stored, dict):
+            raise TypeError
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
+        raise EvaluateError("out", f"{str(path)!r} is not a settings file of evaluate") from None
+    for key, parameter in COMPARED_SETTINGS.items():
+        if stored.get(key) != settings[key]:
+            raise EvaluateError(
+                parameter,
+                f"{str(out)!r} holds a run played with {_shown(stored, key)}, this run "
+                f"has {_shown(settings, key)}; give another --out (or the same settings "
+                "to resume)",
+            )
+    return True
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise EvaluateError("out", f"{str(out)!r} exists and is not a folder")
+    for name in (RESULTS_FILE, SETTINGS_FILE):
+        if (out / name).exists() and not (out / name).is_file():
+            raise EvaluateError("out", f"{str(out / name)!r} is not a regular file")
+    folder = out if out.exists() else next((p for p in out.parents if p.exists()), Path("."))
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise EvaluateError("out", f"cannot write in {str(folder)!r}")
+    if (out / RESULTS_FILE).exists() and not os.access(out / RESULTS_FILE, os.W_OK):
+        raise EvaluateError("out", f"{str(out / RESULTS_FILE)!r} is not writable")
+
+
+# Checks before any work --------------------------------------------------------------
+
+
+def check_address(address: str | None) -> None:
+    """``None`` (a local Ray), ``auto`` or ``[ray://]HOST:PORT`` whose port answers
+    within a few seconds; raises :class:`EvaluateError` naming ``address`` otherwise."""
+    if address is None or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise EvaluateError(
+            "address", f"{address!r} is not 'auto' or HOST:PORT (port in [1, 65535])"
+        )
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        why = err.strerror or type(err).__name__
+        raise EvaluateError("address", f"no Ray cluster answers at {address!r} ({why})") from None
+
+
+def _check_numbers(config: EvaluateConfig, geometry) -> None:
+    from drake_tt.core.geometry import check_target
+
+    try:
+        check_target(config.target, geometry)
+    except ValueError as err:
+        raise EvaluateError("target", str(err).removeprefix("target ")) from None
+    for name, value, lo, hi in (
+        ("flight_time", config.flight_time, 0.0, 5.0),
+        ("noise_m", config.noise_m, 0.0, 0.1),
+    ):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+            raise EvaluateError(name, f"{value!r} is outside [{lo:g}, {hi:g}]")
+    if config.flight_time <= 0.0:
+        raise EvaluateError("flight_time", f"{config.flight_time!r} must be > 0")
+    for name, value, lo, hi in (("workers", config.workers, 1, 512),
+                                ("retries", config.retries, 0, 20)):  # fmt: skip
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise EvaluateError(name, f"{value!r} is outside [{lo}, {hi}]")
+
+
+def _load_shots(config: EvaluateConfig):
+    data_file = resolve_data(config.data)
+    try:
+        found = read_shot_file(data_file)
+    except ValueError as err:
+        raise EvaluateError("data", str(err)) from None
+    try:
+        shots = sample_shots(found.shots, config.sample, config.seed)
+    except ValueError as err:
+        parameter = "seed" if str(err).startswith("seed") else "sample"
+        raise EvaluateError(parameter, str(err).partition(" ")[2]) from None
+    if not shots:
+        skipped = sum(found.skipped.values())
+        raise EvaluateError(
+            "data",
+            f"{str(data_file)!r} holds no shot towards the robot (vel_y < 0): "
+            f"{found.records} records, {found.away} away from it, {skipped} with a "
+            "non-finite value",
+        )
+    return data_file, found, shots
+
+
+def _build_models(config: EvaluateConfig):
+    """The cell and parameters, loaded and built once here as every worker will."""
+    from drake_tt.planning.ball_program import PlannerOptions
+    from drake_tt.robot.cell import CellError, load_cell
+    from drake_tt.robot.scene import ArmKinematics
+
+    params = load_params(config.params)
+    cell = load_cell(config.cell)
+    try:
+        ArmKinematics(cell)
+        PlannerOptions.for_cell(cell)
+    except CellError:
+        raise
+    except Exception as err:  # Drake's parsers raise RuntimeError with the cause
+        raise CellError(
+            f"--cell {cell.source or config.cell}: its models cannot be built: "
+            f"{_first_line(str(err)) or type(err).__name__}"
+        ) from None
+    return cell, params
+
+
+# The run -----------------------------------------------------------------------------
+
+
+def evaluate(
+    config: EvaluateConfig, progress: bool = True, warn: Callable[[str], None] | None = None
+) -> dict:
+    """Runs the evaluation (see the module docstring); returns the summary. Every
+    setting is checked, the cell built and OUT's earlier settings compared before
+    anything is written or Ray is started; ``warn`` gets one line per notice (skipped
+    records or result lines; default: standard error)."""
     from tqdm import tqdm
 
+    warn = warn or (lambda text: print(text, file=sys.stderr))
     out = Path(config.out)
+    results_path = out / RESULTS_FILE
+    params = load_params(config.params)
+    _check_numbers(config, params.geometry)
+    data_file, found, shots = _load_shots(config)
+    _check_out(out)
+    cell, params = _build_models(config)
+    settings = run_settings(config, data_file, cell, params)
+    digest = settings_hash(settings)
+    known = _check_settings(out, settings)
+    rows, bad = scan_results(results_path)
+    foreign = [r for r in rows if r.get("settings_hash") != digest[:16]]
+    if foreign:
+        raise EvaluateError(
+            "out",
+            f"{str(results_path)!r} holds lines played with other settings (shot "
+            f"{foreign[0]['shot_id']}: settings_hash {foreign[0].get('settings_hash')}, "
+            f"this run {digest[:16]}); give another --out",
+        )
+    check_address(config.address)
+    if found.skipped:
+        counts = ", ".join(f"{n} with a {why}" for why, n in found.skipped.items())
+        warn(f"evaluate: skipped records of {data_file}: {counts}")
+    if bad:
+        lines = ", ".join(f"line {n} ({why})" for n, why in bad[:5])
+        more = f" and {len(bad) - 5} more" if len(bad) > 5 else ""
+        warn(f"evaluate: {results_path}: skipped {len(bad)} lines that are not results: "
+             f"{lines}{more}")  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    results_path = out / "results.jsonl"
-    shots = load_shots(path=config.data, count=config.sample, seed=config.seed)
-    done = {row["shot_id"] for row in read_results(results_path)}
+    if not known:
+        payload = {"settings": settings, "hash": digest}
+        (out / SETTINGS_FILE).write_text(json.dumps(payload, indent=1) + "\n")
+    done = {row["shot_id"] for row in rows if row["status"] != "error"}
     todo = [s for s in shots if s.id not in done]
+    row_settings = {
+        "settings_hash": digest[:16],
+        "cell": config.cell,
+        "target": settings["target"],
+        "flight_time_s": settings["flight_time_s"],
+        "noise_m": settings["noise_m"],
+    }
     started = time.perf_counter()
     interrupted = False
     if todo:
-        interrupted = _run_on_ray(config, todo, results_path, len(shots), progress, tqdm)
-    rows = [r for r in read_results(results_path) if r["shot_id"] in {s.id for s in shots}]
-    summary = summarise(rows, config, time.perf_counter() - started, len(todo))
-    summary["interrupted"] = interrupted
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    if rows:
-        plot_summary(rows, config, out / "summary.png")
+        prepare_for_append(results_path)
+        interrupted = _run_on_ray(config, todo, results_path, len(shots), progress, tqdm,
+                                  row_settings)  # fmt: skip
+    wanted = {s.id for s in shots}
+    latest: dict[int, dict] = {}
+    for row in read_results(results_path):  # the last line of a shot counts
+        if row["shot_id"] in wanted:
+            latest[row["shot_id"]] = row
+    final = list(latest.values())
+    summary = summarise(final, config, time.perf_counter() - started, len(todo))
+    summary.update(
+        data=str(data_file),
+        settings_hash=digest,
+        errors_now=sum(latest.get(s.id, {}).get("status") == "error" for s in todo),
+        interrupted=interrupted,
+        skipped_records=dict(found.skipped),
+        bad_result_lines=len(bad),
+    )
+    summary["plot"] = None
+    if final:
+        plot_summary(final, config, out / "summary.png")
+        summary["plot"] = str(out / "summary.png")
+    (out / "summary.json").write_text(
+        json.dumps(finite_json(summary), indent=1, allow_nan=False) + "\n"
+    )
     return summary
 
 
-def _run_on_ray(config, todo, results_path, total, progress, tqdm) -> bool:
+def _start_ray(config: EvaluateConfig):
     import ray
-    from ray.exceptions import RayError
 
-    started_here = not ray.is_initialized()
-    if started_here:
-        env = {CRASH_HOOK: os.environ[CRASH_HOOK]} if CRASH_HOOK in os.environ else {}
+    try:
         ray.init(
             address=config.address,
             num_cpus=None if config.address else config.workers,
             include_dashboard=False,
             log_to_driver=False,
-            runtime_env={"env_vars": env} if env else None,
         )
+    except Exception as err:  # Ray raises ValueError, ConnectionError, RuntimeError, ...
+        parameter = "address" if config.address else "workers"
+        raise EvaluateError(parameter, f"Ray did not start: {_reason(err)}") from None
+
+
+def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings) -> bool:
+    import ray
+    from ray.exceptions import RayError
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        _start_ray(config)
     remote = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=config.retries)
     Worker = remote(ShotWorker)
     count = (
         config.workers if not config.address else max(1, int(ray.cluster_resources().get("CPU", 1)))
     )
+    crash = os.environ.get(CRASH_HOOK, "")
     actors = [Worker.remote(config.cell, config.params, config.target, config.flight_time,
-                            config.noise_m) for _ in range(count)]  # fmt: skip
+                            config.noise_m, row_settings, crash)
+              for _ in range(count)]  # fmt: skip
     queue = list(todo)
     pending = {}
 
@@ -207,39 +629,33 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm) -> bool:
 
     interrupted = False
     bar = tqdm(total=total, initial=total - len(todo), disable=not progress, unit="shot")
-    with open(results_path, "a") as f, bar:
-        try:
-            for actor in actors:
-                submit(actor)
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                shot, actor = pending.pop(ready[0])
-                try:
-                    row = ray.get(ready[0])
-                except RayError as err:
-                    first = (
-                        str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-                    )
-                    row = {
-                        "shot_id": shot.id,
-                        "incoming": shot.state.tolist(),
-                        "worker": None,
-                        "status": "error",
-                        "reason": f"{type(err).__name__}: {first}"[:300],
-                        "legal": False,
-                        "out_of_reach": False,
-                        "incoming_invalid": False,
-                    }
-                f.write(json.dumps(row) + "\n")
-                f.flush()
-                bar.update(1)
-                submit(actor)
-        except KeyboardInterrupt:
-            interrupted = True
-            print(f"\ninterrupted: {results_path} holds only whole lines; run the same "
-                  "command again to resume")  # fmt: skip
-    if started_here:
-        ray.shutdown()
+    try:
+        with open(results_path, "a") as f, bar:
+            try:
+                for actor in actors:
+                    submit(actor)
+                while pending:
+                    ready, _ = ray.wait(list(pending), num_returns=1)
+                    shot, actor = pending.pop(ready[0])
+                    try:
+                        row = ray.get(ready[0])
+                    except RayError as err:
+                        row = {"shot_id": shot.id, "incoming": shot.state.tolist(),
+                               "worker": None, **row_settings,
+                               **_error_outcome(_reason(err))}  # fmt: skip
+                    f.write(dump_row(row) + "\n")
+                    f.flush()
+                    bar.update(1)
+                    submit(actor)
+            except KeyboardInterrupt:
+                interrupted = True
+                print(f"\ninterrupted: {results_path} holds only whole lines; run the same "
+                      "command again to resume", file=sys.stderr)  # fmt: skip
+    finally:
+        for actor in actors:
+            ray.kill(actor)
+        if started_here:
+            ray.shutdown()
     return interrupted
 
 
@@ -260,7 +676,11 @@ def summarise(rows: list[dict], config: EvaluateConfig, wall_s: float, played: i
     def rate(part, whole):
         return len(part) / len(whole) if whole else None
 
-    target_errors = [r["target_error_m"] for r in legal if r.get("target_error_m") is not None]
+    target_errors = [
+        r["target_error_m"]
+        for r in legal
+        if isinstance(r.get("target_error_m"), (int, float)) and math.isfinite(r["target_error_m"])
+    ]
     return {
         "data": str(config.data),
         "cell": config.cell,
@@ -276,6 +696,7 @@ def summarise(rows: list[dict], config: EvaluateConfig, wall_s: float, played: i
         "legal_rate_playable": rate(legal, playable),
         "out_of_reach_rate_landing": rate([r for r in landing if r.get("out_of_reach")], landing),
         "statuses": statuses,
+        "volume_retried": sum(volume_retries(r) > 0 for r in rows),
         "target_error_m_median": float(np.median(target_errors)) if target_errors else None,
         "played_now": played,
         "wall_time_s": wall_s,
