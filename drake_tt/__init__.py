@@ -22,6 +22,7 @@ from drake_tt.core.physics import (
     rk4_step,
     table_bounce,
 )
+from drake_tt.core.versions import __version__
 from drake_tt.planning.ball_program import BallPlan, BallRequest, PlannerOptions, plan_ball
 from drake_tt.sim.simulator import (
     BallRun,
@@ -32,9 +33,8 @@ from drake_tt.sim.simulator import (
     simulate_ball,
 )
 
-__version__ = "0.1.0"
-
 __all__ = [
+    "__version__",
     "BallPlan",
     "BallRequest",
     "PlannerOptions",

@@ -22,9 +22,83 @@ class UsageError(Exception):
     """Bad command-line input; the message is one line naming the argument."""
 
 
+# What --solver chooses (plan, demo): the solver of the ball's program. The arm's program
+# is always solved with SNOPT.
+SOLVER_HELP = (
+    "solver of the ball's program: snopt = SNOPT (sequential quadratic programming, "
+    "shipped with Drake's binary packages), ipopt = IPOPT (interior point, with a "
+    "limited-memory Hessian approximation)"
+)
+
+
+def format_default(value: Any) -> str:
+    """A default as a user would type it: ``0,0,0`` for a vector, ``2`` for 2.0."""
+    if isinstance(value, np.ndarray):
+        return ",".join(f"{x:g}" for x in value.ravel())
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+class DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already names it (or
+    there is none to name: a required option, a flag, no default)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            not action.option_strings
+            or action.required
+            or default is None
+            or default is argparse.SUPPRESS
+            or isinstance(default, bool)
+            or "default" in text.lower()
+        ):
+            return text
+        return f"{text} (default {format_default(default).replace('%', '%%')})"
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        if "--solver" in args and not kwargs.get("help"):
+            kwargs["help"] = SOLVER_HELP
+        return super().add_argument(*args, **kwargs)
+
     def error(self, message: str) -> None:  # one line, no usage dump
         raise UsageError(message)
+
+
+def add_verbosity(parser: argparse.ArgumentParser, top: bool = False) -> None:
+    """-q / -v: the log level of drake_tt's loggers (errors only / debug, with timings)."""
+    group = parser.add_mutually_exclusive_group()
+    default = "info" if top else argparse.SUPPRESS
+    group.add_argument(
+        "-q",
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const="error",
+        default=default,
+        help="log errors only",
+    )
+    group.add_argument(
+        "-v",
+        "--verbose",
+        dest="verbosity",
+        action="store_const",
+        const="debug",
+        default=default,
+        help="log debug messages too (what each step did and how long it took)",
+    )
+
+
+# The paths that name the process's standard output: --json treats them as '-'.
+STDOUT_PATHS = frozenset({"/dev/stdout", "/dev/fd/1", "/proc/self/fd/1"})
 
 
 def vector(length: int, max_norm: float | None = None, quantity: str = "", unit: str = ""):
@@ -98,7 +172,8 @@ def add_params(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--params",
         metavar="FILE|PRESET",
-        help=f"TOML file of physical parameters, or a preset: {', '.join(presets())}",
+        help=f"TOML file of physical parameters, or a preset: {', '.join(presets())} "
+        "(default: the built-in values, docs/models.md)",
     )
 
 

@@ -30,8 +30,10 @@ Named presets (``load_params("long_pips")``, ``--params long_pips``) are TOML fi
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +42,8 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised only on Python 3.10
     import tomli as tomllib
+
+log = logging.getLogger(__name__)
 
 
 class ParameterError(ValueError):
@@ -232,6 +236,11 @@ def load_params(path: str | Path | None) -> Params:
     :func:`presets`); ``None`` gives the defaults (the ``inverted`` preset's racket)."""
     if path is None:
         return Params()
+    if isinstance(path, str) and not path.strip():
+        raise ParameterError(
+            f"--params: the value is empty; give a TOML file or a preset ({', '.join(presets())})"
+        )
+    started = time.perf_counter()
     if isinstance(path, str) and path and "/" not in path and not path.endswith(".toml"):
         if (PRESET_FOLDER / f"{path}.toml").is_file():
             path = PRESET_FOLDER / f"{path}.toml"
@@ -254,7 +263,9 @@ def load_params(path: str | Path | None) -> Params:
         raise ParameterError(f"--params: {path} is not valid TOML: {err}") from None
     except OSError as err:
         raise ParameterError(f"--params: cannot read {str(path)!r}: {err.strerror}") from None
-    return params_from_dict(data, source=str(path))
+    params = params_from_dict(data, source=str(path))
+    log.debug("loaded parameters %s in %.1f ms", path, (time.perf_counter() - started) * 1e3)
+    return params
 
 
 def params_to_dict(params: Params) -> dict[str, Any]:

@@ -1,0 +1,25 @@
+"""The versions of drake_tt and of the libraries its results depend on, as installed."""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+# The distributions whose versions a result records, by the name they are installed as.
+DISTRIBUTIONS = ("drake_tt", "drake", "numpy", "numba")
+
+
+def installed_version(distribution: str) -> str:
+    """The installed version of ``distribution`` (from its metadata, nothing imported);
+    ``"unknown"`` when it is not installed (e.g. drake_tt run from a source tree)."""
+    try:
+        return version(distribution)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def versions() -> dict[str, str]:
+    """``{"drake_tt": ..., "drake": ..., "numpy": ..., "numba": ...}``."""
+    return {name: installed_version(name) for name in DISTRIBUTIONS}
+
+
+__version__ = installed_version("drake_tt")
