@@ -544,10 +544,13 @@ def evaluate(
         more = f" and {len(bad) - 5} more" if len(bad) > 5 else ""
         warn(f"evaluate: {results_path}: skipped {len(bad)} lines that are not results: "
              f"{lines}{more}")  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    if not known:
-        payload = {"settings": settings, "hash": digest}
-        (out / SETTINGS_FILE).write_text(json.dumps(payload, indent=1) + "\n")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not known:
+            payload = {"settings": settings, "hash": digest}
+            (out / SETTINGS_FILE).write_text(json.dumps(payload, indent=1) + "\n")
+    except OSError as err:
+        raise EvaluateError("out", f"cannot write {str(out)!r}: {err.strerror}") from None
     done = {row["shot_id"] for row in rows if row["status"] != "error"}
     todo = [s for s in shots if s.id not in done]
     row_settings = {
