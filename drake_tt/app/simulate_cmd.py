@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
         type=common.number(60.0),
         default=2.0,
         metavar="S",
-        help="simulated seconds (default 2; the run ends earlier at the net or floor)",
+        help="simulated seconds (default 2; the run ends earlier at the net, the floor, or "
+        "at rest on the table)",
     )
     parser.add_argument(
         "--sample-rate",
@@ -68,7 +69,12 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from drake_tt.core.params import load_params
     from drake_tt.core.physics import frame_from_normal
-    from drake_tt.sim.simulator import RacketState, simulate_ball, validate_sampling
+    from drake_tt.sim.simulator import (
+        RacketState,
+        simulate_ball,
+        validate_racket_start,
+        validate_sampling,
+    )
 
     params = load_params(args.params)
     cell = load_cell(args.cell)
@@ -87,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
     elif args.racket_time != 0.0:
         raise UsageError("--racket-time needs --racket-position and --racket-normal")
     state = common.checked_ball_state(args, params)
+    if racket is not None:
+        try:
+            validate_racket_start(state, racket, params)
+        except ValueError as err:
+            message = str(err).removeprefix("racket: ")
+            raise UsageError(f"--racket-position: {message}") from None
     try:
         validate_sampling(args.duration, args.sample_rate)
     except ValueError as err:

@@ -29,6 +29,7 @@ from drake_tt.sim.events import (
     BallMode,
     ContactEvent,
     EventKind,
+    SimulationError,
     contact_event,
 )
 from drake_tt.sim.racket import RACKET_STATE_SIZE, RacketState
@@ -101,6 +102,7 @@ class BallSimulator(LeafSystem):
             BallMode.FLIGHT: [table, net, floor],
             BallMode.SLIDING: [net, leave, rolling],
             BallMode.ROLLING: [net, leave, rest],
+            BallMode.ENDED: [],
         }
         self._racket_witness = witness("racket", self._RacketGuard, self._OnRacket)
 
@@ -134,7 +136,9 @@ class BallSimulator(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
         mode = self._mode(context)
-        if mode == BallMode.FLIGHT:
+        if mode == BallMode.ENDED:
+            xdot = np.zeros(BALL_STATE_SIZE)
+        elif mode == BallMode.FLIGHT:
             xdot = physics.ball_state_derivative(x, self._params)
         else:
             log = context.get_abstract_state(self._log_index).get_value()
@@ -157,8 +161,9 @@ class BallSimulator(LeafSystem):
         return self._table.derivative_reference(x, mode, slip_direction)
 
     def DoGetWitnessFunctions(self, context):
-        witnesses = self._witnesses[self._mode(context)]
-        if self._racket_port.HasValue(context):
+        mode = self._mode(context)
+        witnesses = self._witnesses[mode]
+        if mode != BallMode.ENDED and self._racket_port.HasValue(context):
             return witnesses + [self._racket_witness]
         return witnesses
 
@@ -181,11 +186,7 @@ class BallSimulator(LeafSystem):
 
     def _RacketGuard(self, context) -> float:
         racket = RacketState.from_vector(self._racket_port.Eval(context))
-        p = self._state(context)[0:3]
-        distance, _, _ = disc_distance(
-            p, racket.position, racket.normal, self._params.racket.radius
-        )
-        return distance - self._radius
+        return self._blade_gap(self._state(context)[0:3], racket)
 
     def _LeaveGuard(self, context) -> float:
         log = self.log(context)
@@ -203,21 +204,48 @@ class BallSimulator(LeafSystem):
     # -- reset maps ---------------------------------------------------------------------
 
     def _write(self, state: State, x: np.ndarray, log: BallLog):
+        ended = bool(log.events) and log.events[-1].kind in END_KINDS
+        if ended:
+            # The run is over: the ball keeps this state even if the simulation goes on.
+            log = replace(log, mode=BallMode.ENDED)
         state.get_mutable_continuous_state().SetFromVector(x)
         state.get_mutable_abstract_state(self._log_index).set_value(log)
-        if log.events and log.events[-1].kind in END_KINDS:
+        if ended:
             return EventStatus.ReachedTermination(self, f"the ball ended by {log.events[-1].kind}")
         return EventStatus.Succeeded()
 
     def _Initialize(self, context, state: State):
-        """A ball that starts touching the table bounces at t = 0 (when it moves into it)
-        or starts on it (sliding, rolling or at rest)."""
+        """Contacts at t = 0 are resolved as they would be during the run: a ball touching
+        the blade and moving into it is struck at once; a ball touching the table bounces
+        (when it moves into it) or starts on it (sliding, rolling or at rest); a ball
+        touching the floor and not rising from it has reached the floor, which ends the
+        run. A ball that starts inside the blade cannot be resolved and is an error
+        (:func:`drake_tt.sim.validation.validate_racket_start` refuses it first)."""
+        time = context.get_time()
         x = self._state(context)
         log = self.log(context)
-        if self._table.gap(x[0:3]) > TOUCHING:
+        changed = False
+        if self._racket_port.HasValue(context):
+            racket = RacketState.from_vector(self._racket_port.Eval(context))
+            gap = self._blade_gap(x[0:3], racket)
+            if gap < -TOUCHING:
+                raise SimulationError(
+                    f"the ball starts {(self._radius + gap) * 1e3:.1f} mm from the blade, inside it"
+                )
+            if gap <= TOUCHING:
+                hit = self._racket_reset(time, x, log, racket, only_approaching=True)
+                if hit is not None:
+                    (x, log), changed = hit, True
+        if not changed and self._table.gap(x[0:3]) <= TOUCHING:
+            (x, log), changed = self._table.settle(time, x, log), True
+        floor_gap = x[2] - self._radius - self._params.geometry.floor_height
+        if log.mode == BallMode.FLIGHT and floor_gap <= TOUCHING and x[5] <= 0.0:
+            p, v, w = x[0:3], x[3:6], x[6:9]
+            event_ = contact_event(EventKind.FLOOR, time, p, v, v, w, w)
+            log, changed = replace(log, events=log.events + (event_,)), True
+        if not changed:
             return EventStatus.DidNothing()
-        x_after, log = self._table.settle(context.get_time(), x, log)
-        return self._write(state, x_after, log)
+        return self._write(state, x, log)
 
     def _OnTable(self, context, event, state: State):
         x_after, log = self._table.settle(
@@ -225,10 +253,19 @@ class BallSimulator(LeafSystem):
         )
         return self._write(state, x_after, log)
 
-    def _OnRacket(self, context, event, state: State):
-        x = self._state(context)
+    def _blade_gap(self, p: np.ndarray, racket: RacketState) -> float:
+        """Distance from the ball's surface to the blade disc (negative: overlapping)."""
+        distance, _, _ = disc_distance(
+            p, racket.position, racket.normal, self._params.racket.radius
+        )
+        return distance - self._radius
+
+    def _racket_reset(
+        self, time: float, x: np.ndarray, log: BallLog, racket: RacketState, only_approaching
+    ) -> tuple[np.ndarray, BallLog] | None:
+        """The state and log after the blade strikes the ball at ``time``; ``None`` when
+        ``only_approaching`` and the ball is not moving into the blade."""
         p, v, w = x[0:3], x[3:6], x[6:9]
-        racket = RacketState.from_vector(self._racket_port.Eval(context))
         normal = racket.normal
         _, d_n, rho = disc_distance(p, racket.position, normal, self._params.racket.radius)
         if rho <= self._params.racket.radius:
@@ -243,18 +280,23 @@ class BallSimulator(LeafSystem):
             rim_point = racket.position + self._params.racket.radius * in_plane / rho
             R_WC = physics.frame_from_normal(p - rim_point)
         contact_point = p - self._radius * R_WC[:, 2]
-        v_after, w_after = physics.racket_bounce(
-            v, w, R_WC, racket.point_velocity(contact_point), self._params
-        )
-        log = self.log(context)
-        event_ = contact_event(
-            EventKind.RACKET, context.get_time(), p, v, v_after, w, w_after, detail
-        )
+        u = racket.point_velocity(contact_point)
+        if only_approaching and (v - u) @ R_WC[:, 2] >= 0.0:
+            return None
+        v_after, w_after = physics.racket_bounce(v, w, R_WC, u, self._params)
+        event_ = contact_event(EventKind.RACKET, time, p, v, v_after, w, w_after, detail)
         log = BallLog(BallMode.FLIGHT, (0.0, 0.0, 0.0), log.events + (event_,))
         x_after = np.concatenate([p, v_after, w_after])
         # A ball struck while on (or against) the table: resolve that contact at once.
         if self._table.gap(p) <= TOUCHING:
-            x_after, log = self._table.settle(context.get_time(), x_after, log)
+            x_after, log = self._table.settle(time, x_after, log)
+        return x_after, log
+
+    def _OnRacket(self, context, event, state: State):
+        racket = RacketState.from_vector(self._racket_port.Eval(context))
+        x_after, log = self._racket_reset(
+            context.get_time(), self._state(context), self.log(context), racket, False
+        )
         return self._write(state, x_after, log)
 
     def _OnLeave(self, context, event, state: State):

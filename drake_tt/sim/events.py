@@ -30,6 +30,7 @@ class BallMode(str, enum.Enum):
     FLIGHT = "flight"
     SLIDING = "sliding"  # on the table, its contact point slipping (Coulomb friction)
     ROLLING = "rolling"  # on the table, its contact point at rest
+    ENDED = "ended"  # after a net, floor or rest event: the run is over, the ball stays put
 
     def __str__(self) -> str:
         return self.value
@@ -91,3 +92,7 @@ def contact_event(kind, time, p, v_before, v_after, w_before, w_after, detail=""
         spin_after=np.array(w_after, dtype=float),
         detail=detail,
     )
+
+
+class SimulationError(RuntimeError):
+    """The simulation broke one of its own invariants (a bug, never bad input)."""

@@ -41,6 +41,26 @@ class IncomingBall:
     bounced: bool = False  # the request's state was already past the bounce (bounce_time 0)
 
 
+def check_towards_robot(x: np.ndarray) -> None:
+    """Raises :class:`InfeasibleRequest` unless the ball moves towards the robot (velocity
+    x < 0), saying what it does instead: it does not move, it moves but not towards the
+    robot (only along y or z), or it moves away."""
+    v = np.asarray(x, dtype=float)[3:6]
+    if v[0] < 0.0:
+        return
+    rule = "an incoming ball has velocity x < 0"
+    if not np.any(v):
+        raise InfeasibleRequest(f"the ball does not move (velocity 0); {rule}")
+    if v[0] == 0.0:
+        raise InfeasibleRequest(
+            f"the ball does not come towards the robot (velocity x = 0, it moves only "
+            f"along y and z: {v[1]:+.2f}, {v[2]:+.2f} m/s); {rule}"
+        )
+    raise InfeasibleRequest(
+        f"the ball moves away from the robot (velocity x = {v[0]:+.2f} m/s); {rule}"
+    )
+
+
 def _crossing(
     x: np.ndarray, step: float, params: Params, height: float
 ) -> tuple[float, np.ndarray]:
@@ -69,11 +89,7 @@ def _after_flight(x, params, step, horizon, lowest_height):
 
 def _after_bounce(x, params, step, horizon_after, lowest_height) -> IncomingBall:
     r = params.ball.radius
-    if x[3] >= 0.0:
-        raise InfeasibleRequest(
-            f"the ball moves away from the robot (velocity x = {x[3]:+.2f} m/s); "
-            "an incoming ball has velocity x < 0"
-        )
+    check_towards_robot(x)
     if x[0] >= 0.0 or x[2] < r:
         raise InfeasibleRequest(
             f"a ball past its bounce is over the robot's half above the table (x < 0, "
@@ -111,11 +127,7 @@ def predict_incoming(
     geometry, r = params.geometry, params.ball.radius
     if bounced:
         return _after_bounce(x, params, step, horizon_after, lowest_height)
-    if x[3] >= 0.0:
-        raise InfeasibleRequest(
-            f"the ball moves away from the robot (velocity x = {x[3]:+.2f} m/s); "
-            "an incoming ball has velocity x < 0"
-        )
+    check_towards_robot(x)
     if x[2] <= r:
         raise InfeasibleRequest(f"the ball starts at z = {x[2]:.3f} m, not above the table")
     # Compiled samples until the ball's bottom first reaches the playing surface's height.

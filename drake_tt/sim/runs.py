@@ -15,11 +15,12 @@ from pydrake.systems.primitives import LogVectorOutput
 from drake_tt.core.geometry import table_top_box
 from drake_tt.core.params import Params
 from drake_tt.sim.ball_system import BallSimulator
-from drake_tt.sim.events import ContactEvent
+from drake_tt.sim.events import END_KINDS, ContactEvent, SimulationError
 from drake_tt.sim.racket import ConstantVelocityRacket, RacketState
 from drake_tt.sim.validation import (
     validate_initial_state,
     validate_racket,
+    validate_racket_start,
     validate_sampling,
 )
 
@@ -97,10 +98,6 @@ DEFAULT_ACCURACY = 1e-6
 DEFAULT_MAX_STEP = 1e-3
 
 
-class SimulationError(RuntimeError):
-    """The simulation broke one of its own invariants (a bug, never bad input)."""
-
-
 def resolving_max_step(
     initial_state: np.ndarray, params: Params, racket_speed: float = 0.0
 ) -> float:
@@ -136,6 +133,12 @@ def simulate_ball(
     """Simulates one ball from ``initial_state`` for ``duration`` seconds or until it
     touches the net, reaches the floor or comes to rest on the table.
 
+    Contacts at t = 0 are resolved, not passed through: a ball touching the table
+    bounces or starts on it (at rest, the run ends by ``rest`` at once); a ball on the
+    floor that is not rising from it ends by ``floor`` at once; a ball touching the blade
+    and moving into it is struck at once. A ball inside the table, the net, the floor or
+    the blade is refused (``ValueError``).
+
     ``racket``, when given, moves at its constant velocity (:class:`ConstantVelocityRacket`).
     ``sample_rate`` (Hz) sets the trajectory's sampling; events are exact regardless.
     ``max_step`` defaults to :func:`resolving_max_step`.
@@ -147,6 +150,7 @@ def simulate_ball(
     racket_speed = 0.0
     if racket is not None:
         validate_racket(racket)
+        validate_racket_start(initial_state, racket, params)
         racket_speed = float(np.linalg.norm(racket.velocity))
     if max_step is None:
         max_step = resolving_max_step(initial_state, params, racket_speed)
@@ -166,8 +170,9 @@ def simulate_ball(
     context.SetAccuracy(accuracy)
     simulator.get_mutable_integrator().set_maximum_step_size(max_step)
     started = _time.perf_counter()
-    simulator.Initialize()
-    status = simulator.AdvanceTo(duration)
+    status = simulator.Initialize()
+    if status.reason() != status.ReturnReason.kReachedTerminationCondition:
+        status = simulator.AdvanceTo(duration)  # not ended at t = 0 (floor, rest)
     wall = _time.perf_counter() - started
 
     return collect_ball_run(simulator, ball, logger, status, wall)
@@ -177,7 +182,8 @@ def collect_ball_run(
     simulator: Simulator, ball: BallSimulator, logger, status, wall_time_s: float
 ) -> BallRun:
     """The :class:`BallRun` of a finished simulation of a diagram containing ``ball``:
-    the logged samples plus the final state, the events, and why the run ended.
+    the logged samples plus the final state, the events, and why the run ended (the
+    ball's last event when it is a net, floor or rest event, else "duration").
 
     Raises :class:`SimulationError` if any sample has the ball inside the table: the
     simulator must never lose the ball through it."""
@@ -192,9 +198,9 @@ def collect_ball_run(
         times = np.append(times, final_time)
         states = np.vstack([states, final_state])
     events = ball.events(ball_context)
-    end = "duration"
-    if status.reason() == status.ReturnReason.kReachedTerminationCondition:
-        end = events[-1].kind.value
+    # Read from the log, not ``status``: a run can end at initialisation (a ball at rest
+    # or on the floor at t = 0), and a caller may have advanced the diagram after that.
+    end = events[-1].kind.value if events and events[-1].kind in END_KINDS else "duration"
     params = ball.params
     box, r = table_top_box(params.geometry), params.ball.radius
     depths = r - box.signed_distances(np.asarray(states)[:, 0:3])

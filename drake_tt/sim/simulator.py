@@ -37,13 +37,13 @@ from drake_tt.sim.events import (
     BallMode,
     ContactEvent,
     EventKind,
+    SimulationError,
 )
 from drake_tt.sim.racket import RACKET_STATE_SIZE, ConstantVelocityRacket, RacketState
 from drake_tt.sim.runs import (
     DEFAULT_ACCURACY,
     DEFAULT_MAX_STEP,
     BallRun,
-    SimulationError,
     collect_ball_run,
     resolving_max_step,
     simulate_ball,
@@ -56,6 +56,7 @@ from drake_tt.sim.validation import (
     check_magnitude,
     validate_initial_state,
     validate_racket,
+    validate_racket_start,
     validate_sampling,
 )
 
@@ -87,5 +88,6 @@ __all__ = [
     "simulate_ball",
     "validate_initial_state",
     "validate_racket",
+    "validate_racket_start",
     "validate_sampling",
 ]

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from drake_tt.core.geometry import net_box, table_top_box
+from drake_tt.core.geometry import disc_distance, net_box, table_top_box
 from drake_tt.core.params import Params
 from drake_tt.sim.contact import TOUCHING
 from drake_tt.sim.events import BALL_STATE_SIZE
@@ -47,13 +47,31 @@ def validate_initial_state(state: np.ndarray, params: Params) -> None:
         raise ValueError(f"position {p.tolist()} puts the ball inside the table (radius {r} m)")
     if net_box(params.geometry).signed_distance(p) <= r:
         raise ValueError(f"position {p.tolist()} puts the ball inside the net (or against it)")
-    if p[2] - r < params.geometry.floor_height:
-        raise ValueError(f"position {p.tolist()} puts the ball below the floor")
+    lowest = params.geometry.floor_height + r
+    if p[2] < lowest:
+        raise ValueError(
+            f"position {p.tolist()} puts the ball below the floor (its centre must be at "
+            f"z >= {lowest:g} m; on the floor the run ends at once)"
+        )
 
 
 def validate_racket(racket: RacketState) -> None:
     """Raises ``ValueError`` for a racket faster than :data:`MAX_RACKET_SPEED`."""
     check_magnitude(racket.velocity, MAX_RACKET_SPEED, "racket speed", "m/s")
+
+
+def validate_racket_start(state: np.ndarray, racket: RacketState, params: Params) -> None:
+    """Raises ``ValueError`` naming ``racket`` when the blade at t = 0 passes closer to
+    the ball's centre than the ball's radius: the ball would start inside the blade. (A
+    ball exactly touching it is struck at t = 0 if it moves into the blade.)"""
+    p = np.asarray(state, dtype=float)[0:3]
+    r = params.ball.radius
+    distance, _, _ = disc_distance(p, racket.position, racket.normal, params.racket.radius)
+    if distance < r - TOUCHING:
+        raise ValueError(
+            f"racket: at t = 0 the blade is {distance * 1e3:.1f} mm from the ball's centre, "
+            f"inside the ball; it must be at least {r * 1e3:g} mm (the ball's radius) from it"
+        )
 
 
 def validate_sampling(duration: float, sample_rate: float) -> None:
@@ -64,6 +82,6 @@ def validate_sampling(duration: float, sample_rate: float) -> None:
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
     if duration * sample_rate > MAX_SAMPLES:
         raise ValueError(
-            f"duration x sample rate = {duration:g} s x {sample_rate:g} Hz = "
-            f"{duration * sample_rate:.0f} samples is above the limit of {MAX_SAMPLES:,}"
+            f"duration x sample rate = {duration:.3g} s x {sample_rate:.3g} Hz = "
+            f"{duration * sample_rate:.3g} samples is above the limit of {MAX_SAMPLES:,}"
         )
