@@ -7,26 +7,44 @@ BIN := $(VENV)/bin
 
 .PHONY: setup demo test lint bench bench-quick clean reach-map
 
-$(BIN)/drake-tt: pyproject.toml
+# Exact versions the suite passes with; pyproject.toml keeps the ranges for `pip install -e .`.
+PIP_INSTALL = $(BIN)/pip install --quiet -c constraints.txt
+# The compiled kernels: built once, next to their sources (see drake_tt/core/compiled.py).
+KERNELS := drake_tt/core/_flight_aot.sources.json drake_tt/robot/_reach_aot.sources.json \
+	drake_tt/planning/_shooting_aot.sources.json
+
+# The package and what it needs to run (the demo); setuptools builds the compiled kernels.
+$(BIN)/drake-tt: pyproject.toml constraints.txt
 	@test -n "$(PYTHON)" || { echo "no Python >= 3.10 found (tried python3.12, python3)"; exit 1; }
-	$(PYTHON) -m venv $(VENV)
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@echo "installing drake_tt and its dependencies into $(VENV) (about a minute) ..."
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(PIP_INSTALL) -e . setuptools
 	@touch $@
 
-setup: $(BIN)/drake-tt
+# The test extras (pytest, ruff, Ray, CasADi, ...), for `make test` only.
+$(VENV)/.test-extras: $(BIN)/drake-tt
+	@echo "installing the test extras into $(VENV) ..."
+	$(PIP_INSTALL) -e '.[test]'
+	@touch $@
+
+$(KERNELS) &: $(BIN)/drake-tt drake_tt/core/flight_kernels.py drake_tt/robot/reach.py \
+		drake_tt/planning/shooting_kernels.py drake_tt/core/compiled.py
+	$(BIN)/python -m drake_tt.planning.compile_kernels
+
+setup: $(BIN)/drake-tt $(KERNELS)
 
 demo: setup
 	$(BIN)/drake-tt demo --out out/demo
 
-test: setup
+test: setup $(VENV)/.test-extras
 	$(BIN)/python -m pytest -q
 
-lint: setup
+lint: setup $(VENV)/.test-extras
 	$(BIN)/ruff check drake_tt tests benchmarks examples
 	$(BIN)/ruff format --check drake_tt tests benchmarks examples
 
-bench: setup
+bench: setup $(VENV)/.test-extras
 	$(BIN)/python -m benchmarks.simulate
 	$(BIN)/python -m benchmarks.run
 	$(BIN)/python -m benchmarks.plots
@@ -37,7 +55,7 @@ bench: setup
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
 
-bench-quick: setup
+bench-quick: setup $(VENV)/.test-extras
 	$(BIN)/python -m benchmarks.run --quick
 
 # The arm's reachability map (models/kr6_arm_reach.npz), by inverse kinematics (~3.5 min).

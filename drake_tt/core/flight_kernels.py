@@ -2,16 +2,17 @@
 hot loop of the ball program. :mod:`drake_tt.core.flight` calls them; its numpy functions
 stay the reference the tests hold these to (values and derivatives to ~1e-12).
 
-Compiled once per machine and cached on disk next to this file (``cache=True``).
+Plain Python in numba's subset; :mod:`drake_tt.core.compiled` loads them compiled, on the
+first call (an extension module built at set-up, else numba's JIT and its disk cache).
 """
 
 import math
 
 import numpy as np
-from numba import njit
+
+from drake_tt.core import compiled
 
 
-@njit(cache=True)
 def _mm(a, b):
     """a @ b for small matrices (numba's @ needs SciPy's BLAS; these are 9 x 9)."""
     n, m, p = a.shape[0], a.shape[1], b.shape[1]
@@ -25,7 +26,6 @@ def _mm(a, b):
     return out
 
 
-@njit(cache=True)
 def _mv(a, v):
     n, m = a.shape
     out = np.zeros(n)
@@ -37,7 +37,6 @@ def _mv(a, v):
     return out
 
 
-@njit(cache=True)
 def derivative(x, k_d, k_m, g, out):
     vx, vy, vz, wx, wy, wz = x[3], x[4], x[5], x[6], x[7], x[8]
     drag = k_d * math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -48,7 +47,6 @@ def derivative(x, k_d, k_m, g, out):
     out[6] = out[7] = out[8] = 0.0
 
 
-@njit(cache=True)
 def jacobian(x, k_d, k_m, J):
     vx, vy, vz, wx, wy, wz = x[3], x[4], x[5], x[6], x[7], x[8]
     speed = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -73,7 +71,6 @@ def jacobian(x, k_d, k_m, J):
     J[5, 7] = -k_m * vx
 
 
-@njit(cache=True)
 def rk4_step(x, h, k_d, k_m, g):
     """One RK4 step: the next state only."""
     k1, k2, k3, k4 = np.empty(9), np.empty(9), np.empty(9), np.empty(9)
@@ -84,7 +81,6 @@ def rk4_step(x, h, k_d, k_m, g):
     return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-@njit(cache=True)
 def rk4_step_sensitivities(x, h, k_d, k_m, g):
     """One RK4 step with ∂x_next/∂x (9, 9) and ∂x_next/∂h (9,)."""
     k1, k2, k3, k4 = np.empty(9), np.empty(9), np.empty(9), np.empty(9)
@@ -113,7 +109,6 @@ def rk4_step_sensitivities(x, h, k_d, k_m, g):
     return x + h * increment, dx, dh
 
 
-@njit(cache=True)
 def rollout_knots(x0, step, steps, k_d, k_m, g):
     """``steps`` RK4 steps: states (steps + 1, 9), ∂x_k/∂x0 (steps + 1, 9, 9) and
     ∂x_k/∂step (steps + 1, 9) at every knot k."""
@@ -132,7 +127,6 @@ def rollout_knots(x0, step, steps, k_d, k_m, g):
     return states, phis, d_steps
 
 
-@njit(cache=True)
 def sample_flight(x0, step, horizon, min_height, min_x, k_d, k_m, g):
     """RK4 samples every ``step`` from x0 (times from 0) while the time is below
     ``horizon``, the height at least ``min_height`` and x above ``min_x``: the last sample
@@ -152,7 +146,6 @@ def sample_flight(x0, step, horizon, min_height, min_x, k_d, k_m, g):
     return times[:n].copy(), states[:n].copy()
 
 
-@njit(cache=True)
 def rk4_defects(S, h, k_d, k_m, g):
     """RK4 defects S[k+1] − Φ(S[k], h) of a phase's knots S (n + 1, 9) with one step h,
     and their Jacobian (9 n, 9 (n + 1) + 1) w.r.t. (S flattened, h)."""
@@ -170,3 +163,9 @@ def rk4_defects(S, h, k_d, k_m, g):
                 J[row, 9 * k + j] = -dx[i, j]
             J[row, size - 1] = -dh[i]
     return defect, J
+
+
+# The kernels the package calls; the others are their callees.
+EXPORTED = ("rk4_step", "rk4_step_sensitivities", "rollout_knots", "sample_flight", "rk4_defects")
+CALLEES = ("_mm", "_mv", "derivative", "jacobian")
+compiled.install(globals(), EXPORTED, jit_only=CALLEES)

@@ -12,20 +12,23 @@ with rotations about the normal, so with u = v − v_r, the slip s = u − (n·u
     ω' = ω − d (n·ω) n + k (n × u − r (ω − (n·ω) n)),
 which is :func:`drake_tt.core.physics.racket_bounce` for a racket that does not turn
 (:func:`racket_reset`).
+
+
+Plain Python in numba's subset, loaded compiled on the first call by
+:mod:`drake_tt.core.compiled`.
 """
 
 import math
+from pathlib import Path
 
 import numpy as np
-from numba import njit
 
+from drake_tt.core import compiled, flight_kernels
 from drake_tt.core.flight_kernels import _mm, _mv, derivative, jacobian
-from drake_tt.robot.reach import reach_margin
 
 DECISION = 8  # the layout of drake_tt.planning.ball_types (TAU, ELEVATION, ..., T_FLIGHT)
 
 
-@njit(cache=True)
 def _skew(a):
     out = np.zeros((3, 3))
     out[0, 1], out[0, 2] = -a[2], a[1]
@@ -34,7 +37,6 @@ def _skew(a):
     return out
 
 
-@njit(cache=True)
 def _clamped(value, slope, low, high):
     """(clamp(value, low, high), slope or 0 where the clamp holds)."""
     if value < low:
@@ -44,7 +46,6 @@ def _clamped(value, slope, low, high):
     return value, slope
 
 
-@njit(cache=True)
 def racket_reset(v, w, elevation, azimuth, v_r, racket, r):
     """(v', ω') (6,) and its Jacobian (6, 11) w.r.t. (v, ω, elevation, azimuth, v_r).
 
@@ -107,7 +108,6 @@ def racket_reset(v, w, elevation, azimuth, v_r, racket, r):
     return out, G
 
 
-@njit(cache=True)
 def _stage(x, X, k_d, k_m, g, k, K):
     """k = ẋ(x) and K = (∂ẋ/∂x) X for a state x (9,) and its sensitivity X (9, D), using
     the flight model's structure: ṗ = v, v̇ = a(v, ω), ω̇ = 0."""
@@ -140,7 +140,6 @@ def _stage(x, X, k_d, k_m, g, k, K):
         K[6, j] = K[7, j] = K[8, j] = 0.0
 
 
-@njit(cache=True)
 def _phase(x0, J0, step, d_step_dz, steps, k_d, k_m, g):
     """``steps`` RK4 steps of length ``step`` from x0, carrying the sensitivity of the
     state w.r.t. z forward through every stage (J0 at x0; the step's own dependence on z
@@ -184,7 +183,6 @@ def _phase(x0, J0, step, d_step_dz, steps, k_d, k_m, g):
     return states, J
 
 
-@njit(cache=True)
 def rollout(x_bounce, z, hit_steps, net_steps, landing_steps, k_d, k_m, g, racket, r):
     """Every knot of the three phases after the bounce and its Jacobian w.r.t. z."""
     unit = np.eye(DECISION)
@@ -221,12 +219,10 @@ def rollout(x_bounce, z, hit_steps, net_steps, landing_steps, k_d, k_m, g, racke
 # ball_approaches_face 1, hit_in_workspace 3, racket_speed 1.
 
 
-@njit(cache=True)
 def constraint_count(net_steps, landing_steps):
     return 11 + net_steps - 1 + landing_steps - 1
 
 
-@njit(cache=True)
 def evaluate(
     x_bounce, z, hit_steps, net_steps, landing_steps, k_d, k_m, g, racket, r,
     reach, target, flight_time, weights,
@@ -334,7 +330,6 @@ def evaluate(
     return c, C, cost, grad
 
 
-@njit(cache=True)
 def evaluate_with_reach(
     x_bounce, z, hit_steps, net_steps, landing_steps, k_d, k_m, g, racket, r,
     reach, target, flight_time, weights, grid_r, grid_h, grid_b, grid_e, margins, p_WB0,
@@ -349,7 +344,7 @@ def evaluate_with_reach(
     )  # fmt: skip
     m = c.size
     p_r = c[m - 4 : m - 1].copy()  # hit_in_workspace, before racket_speed
-    value, d, _ = reach_margin(
+    value, d, _ = reach_margin(  # noqa: F821 (bound by compiled.install)
         grid_r, grid_h, grid_b, grid_e, margins, p_r, z[1], z[2], p_WB0, R_WB, axis_W,
         travel_lo, travel_hi, samples,
     )  # fmt: skip
@@ -363,3 +358,33 @@ def evaluate_with_reach(
     C_out[m, 1] += d[3]  # ELEVATION
     C_out[m, 2] += d[4]  # AZIMUTH
     return c_out, C_out, cost, grad
+
+
+def _reach_margin():
+    """The reach map's compiled margin (drake_tt.robot.reach), a callee of
+    :func:`evaluate_with_reach`; imported when the kernels are compiled, not before."""
+    from drake_tt.robot import reach
+
+    loader = getattr(reach, "_LOADER", None)
+    return loader.jit()["reach_margin"] if loader is not None else reach.reach_margin
+
+
+def _flight(name):
+    return lambda: flight_kernels._LOADER.jit()[name]
+
+
+EXPORTED = ("racket_reset", "rollout", "constraint_count", "evaluate", "evaluate_with_reach")
+CALLEES = ("_skew", "_clamped", "_stage", "_phase")
+compiled.install(
+    globals(),
+    EXPORTED,
+    jit_only=CALLEES,
+    sources=[
+        Path(flight_kernels.__file__),
+        Path(__file__).resolve().parent.parent / "robot" / "reach.py",
+    ],
+    dependencies={
+        "reach_margin": _reach_margin,
+        **{name: _flight(name) for name in ("_mm", "_mv", "derivative", "jacobian")},
+    },
+)

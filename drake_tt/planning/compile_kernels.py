@@ -1,0 +1,162 @@
+"""Compile the package's numba kernels once, ahead of time: ``python -m
+drake_tt.planning.compile_kernels`` (``make setup`` runs it).
+
+Each kernel module (:mod:`drake_tt.core.flight_kernels`, :mod:`drake_tt.robot.reach`,
+:mod:`drake_tt.planning.shooting_kernels`) becomes an extension module next to it
+(numba's ahead-of-time compiler; it needs setuptools and a C compiler), with the SHA-256 of
+its sources recorded beside it, so that a process loads it in milliseconds without
+importing numba (:mod:`drake_tt.core.compiled`). Where that cannot be built, the same
+kernels are compiled by numba's JIT into its disk cache instead, for the same signatures.
+
+``--check`` reports whether every module is current and compiles nothing (exit 1 if not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+import warnings
+from pathlib import Path
+
+# The signatures the package calls the kernels with (C-contiguous float64 arrays; int64
+# step counts). The extension modules accept exactly these.
+A1, A2, A3, A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, ::1]", "f8[:, :, :, ::1]"
+R1, R2, R3 = "f8[:]", "f8[:, :]", "f8[:, :, :]"  # results
+FLIGHT = {
+    "rk4_step": f"{R1}({A1}, f8, f8, f8, f8)",
+    "rk4_step_sensitivities": f"Tuple(({R1}, {R2}, {R1}))({A1}, f8, f8, f8, f8)",
+    "rollout_knots": f"Tuple(({R2}, {R3}, {R2}))({A1}, f8, i8, f8, f8, f8)",
+    "sample_flight": f"Tuple(({R1}, {R2}))({A1}, f8, f8, f8, f8, f8, f8, f8)",
+    "rk4_defects": f"Tuple(({R1}, {R2}))({A2}, f8, f8, f8, f8)",
+}
+_GRID = f"{A1}, {A1}, {A1}, {A1}, {A4}"
+_PLACEMENT = f"{A1}, {A2}, {A1}, f8, f8, i8"
+REACH = {
+    "reach_margin": f"Tuple((f8, {R1}, f8))({_GRID}, {A1}, f8, f8, {_PLACEMENT})",
+    "reach_margins": f"{R1}({_GRID}, {A2}, {A1}, {A1}, {_PLACEMENT})",
+}
+_SHOOT = f"{A1}, {A1}, i8, i8, i8, f8, f8, f8, {A1}, f8"
+_EVALUATE = f"{_SHOOT}, f8, {A1}, f8, {A1}"
+_EVALUATED = f"Tuple(({R1}, {R2}, f8, {R1}))"
+SHOOTING = {
+    "racket_reset": f"Tuple(({R1}, {R2}))({A1}, {A1}, f8, f8, {A1}, {A1}, f8)",
+    "rollout": f"Tuple(({R2}, {R3}, {R1}, {R2}, {R1}, {R2}, {R2}, {R3}, {R2}, {R3}))({_SHOOT})",
+    "constraint_count": "i8(i8, i8)",
+    "evaluate": f"{_EVALUATED}({_EVALUATE})",
+    "evaluate_with_reach": f"{_EVALUATED}({_EVALUATE}, {_GRID}, {_PLACEMENT})",
+}
+MODULES = {  # in build order: a module's callees first
+    "drake_tt.core.flight_kernels": FLIGHT,
+    "drake_tt.robot.reach": REACH,
+    "drake_tt.planning.shooting_kernels": SHOOTING,
+}
+# Seconds each took to build ahead of time on a 2-core machine (for the set-up message).
+EXPECTED_S = {
+    "drake_tt.core.flight_kernels": 25,
+    "drake_tt.robot.reach": 15,
+    "drake_tt.planning.shooting_kernels": 40,
+}
+
+
+def _sources(module) -> list[Path]:
+    loader = getattr(module, "_LOADER", None)
+    return loader.sources if loader is not None else [Path(module.__file__).resolve()]
+
+
+def _aot_name(module) -> str:
+    return "_" + module.__name__.rsplit(".", 1)[1].removesuffix("_kernels") + "_aot"
+
+
+def _dispatchers(module) -> dict:
+    loader = getattr(module, "_LOADER", None)
+    if loader is not None:
+        return loader.jit()
+    return {n: getattr(module, n) for n in MODULES[module.__name__]}
+
+
+def status(name: str) -> str:
+    from drake_tt.core import compiled
+
+    module = importlib.import_module(name)
+    here = Path(module.__file__).resolve().parent
+    return compiled.aot_status(here, _aot_name(module), _sources(module))
+
+
+def build_aot(name: str) -> Path:
+    """The extension module of one kernel module (raises where it cannot be built)."""
+    from drake_tt.core import compiled
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # numba.pycc's pending-deprecation notice
+        from numba.pycc import CC
+    module = importlib.import_module(name)
+    dispatchers = _dispatchers(module)  # binds the callees to numba dispatchers
+    here = Path(module.__file__).resolve().parent
+    cc = CC(_aot_name(module))
+    cc.output_dir = str(here)
+    cc.verbose = False
+    for kernel, signature in MODULES[name].items():
+        cc.export(kernel, signature)(dispatchers[kernel].py_func)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cc.compile()
+    return compiled.record(here, _aot_name(module), _sources(module))
+
+
+def build_jit(name: str) -> None:
+    """numba's JIT cache of one kernel module, for the signatures above."""
+    from numba.core import sigutils
+
+    module = importlib.import_module(name)
+    dispatchers = _dispatchers(module)
+    for kernel, signature in MODULES[name].items():
+        arguments, _ = sigutils.normalize_signature(signature)
+        dispatchers[kernel].compile(arguments)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m drake_tt.planning.compile_kernels", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("--check", action="store_true", help="report only; exit 1 if stale")
+    parser.add_argument(
+        "--jit", action="store_true", help="fill numba's JIT cache instead of building"
+    )
+    args = parser.parse_args(argv)
+    if args.check:
+        states = {name: status(name) for name in MODULES}
+        for name, state in states.items():
+            print(f"{name}: {state}")
+        return 0 if all(s == "current" for s in states.values()) else 1
+    total = time.perf_counter()
+    for name in MODULES:
+        if not args.jit and status(name) == "current":
+            print(f"{name}: compiled already", flush=True)
+            continue
+        short = name.rsplit(".", 1)[1].removesuffix("_kernels")
+        print(
+            f"compiling the {short} kernels (about {EXPECTED_S[name]} s, once) ...",
+            end=" ",
+            flush=True,
+        )
+        started = time.perf_counter()
+        how = "extension module"
+        if args.jit:
+            build_jit(name)
+            how = "numba cache"
+        else:
+            try:
+                build_aot(name)
+            except Exception as error:  # no C compiler or setuptools: numba's cache instead
+                print(f"\n  (no extension module: {error}; numba's cache instead)", end=" ")
+                build_jit(name)
+                how = "numba cache"
+        print(f"done in {time.perf_counter() - started:.0f} s ({how})", flush=True)
+    print(f"kernels ready ({time.perf_counter() - total:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
