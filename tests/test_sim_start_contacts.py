@@ -193,3 +193,22 @@ def test_huge_sample_counts_are_printed_compactly(params, duration, rate):
     message = str(err.value)
     assert "samples" in message and len(message) < 120, message
     assert not any(len(word) > 12 for word in message.split())
+
+
+def test_ball_inside_the_blade_in_any_diagram_is_an_error(params):
+    """Built without simulate_ball's checks, the system still refuses to start a ball
+    inside the blade rather than let it pass through."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_tt.sim.simulator import BallSimulator, ConstantVelocityRacket, SimulationError
+
+    builder = DiagramBuilder()
+    ball = builder.AddSystem(BallSimulator(params))
+    source = builder.AddSystem(ConstantVelocityRacket(blade([-1.005, 0.0, 0.3])))
+    builder.Connect(source.get_output_port(), ball.get_racket_input_port())
+    simulator = Simulator(builder.Build())
+    context = ball.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    ball.set_ball_state(context, state([-1.0, 0.0, 0.3], [-3.0, 0, 0]))
+    with pytest.raises(SimulationError, match="5.0 mm from the blade, inside it"):
+        simulator.Initialize()
