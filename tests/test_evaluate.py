@@ -29,9 +29,10 @@ def local_ray():
     ray.shutdown()
 
 
-def _evaluate(out, *extra, sample=SAMPLE, data="rallies"):
-    return main(["evaluate", "--data", data, "--sample", str(sample), "--seed", str(SEED),
-                 "--out", str(out), "--workers", "2", "--no-progress", *extra])  # fmt: skip
+def _evaluate(out, *extra, sample=SAMPLE, workers=2):
+    return main(["evaluate", "--data", "rallies", "--sample", str(sample), "--seed", str(SEED),
+                 "--out", str(out), "--workers", str(workers), "--no-progress",
+                 *extra])  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -132,12 +133,12 @@ def test_a_garbage_line_and_a_missing_newline_lose_nothing(played, tmp_path, cap
 
 
 def test_a_killed_worker_loses_nothing(tmp_path, monkeypatch):
-    shots = load_shots("rallies", SAMPLE, SEED)
+    shots = load_shots("rallies", 3, SEED)
     once, always = shots[0].id, shots[1].id
     marker = tmp_path / "crashed"
     monkeypatch.setenv(CRASH_HOOK, f"{once}:{marker},{always}")
     out = tmp_path / "run"
-    assert _evaluate(out, "--retries", "1") == 0
+    assert _evaluate(out, "--retries", "1", sample=3) == 0
     rows = {r["shot_id"]: r for r in read_results(out / RESULTS_FILE)}
     assert set(rows) == {s.id for s in shots}  # every shot has its line
     assert marker.exists() and rows[once]["status"] != "error"  # died once, retried
@@ -154,26 +155,34 @@ def test_every_shot_erroring_exits_non_zero_and_errors_are_played_on_resume(
     monkeypatch.setenv(CRASH_HOOK, ",".join(str(s.id) for s in shots))
     out = tmp_path / "run"
     capsys.readouterr()
-    assert _evaluate(out, "--retries", "0", sample=2) == 1
+    assert _evaluate(out, "--retries", "0", sample=2, workers=1) == 1
     captured = capsys.readouterr()
     assert "every shot played failed" in captured.err and "Traceback" not in captured.out
     assert {r["status"] for r in read_results(out / RESULTS_FILE)} == {"error"}
     monkeypatch.delenv(CRASH_HOOK)
-    assert _evaluate(out, sample=2) == 0
+    assert _evaluate(out, sample=2, workers=1) == 0
     assert "2 played now" in capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["shots"] == 2 and summary["errors"] == 0
 
 
 def test_noise_classifies_the_incoming_ball_as_without_it():
-    """A ball that misses the table is not a failed playable shot with camera noise."""
+    """A ball that misses the table, or that the arm cannot meet, is classified the same
+    with camera noise (not counted as a failed playable shot)."""
+    from drake_tt.planning.ball_program import BallRequest, PlannerOptions, plan_ball
+
     kinematics, params = ArmKinematics(load_cell("kr6")), Params()
-    shots = load_shots("rallies", 40, SEED)
-    plain = {s.id: shot_outcome(kinematics, params, s.state, (0.9, 0.0), 0.45) for s in shots}
-    invalid = [s for s in shots if plain[s.id]["incoming_invalid"]]
-    away = [s for s in shots if plain[s.id]["out_of_reach"]]
-    assert invalid and away  # the sample holds both kinds
-    for shot in (invalid[0], away[0]):
+    options = PlannerOptions.for_cell(kinematics.cell)
+    balls = {}
+    for shot in load_shots("rallies", 40, SEED):  # ball plans only: cheap
+        plan = plan_ball(BallRequest(shot.state, np.array([0.9, 0.0]), 0.45), params, options)
+        kind = "away" if plan.out_of_reach else "invalid" if plan.hit is None else "ok"
+        balls.setdefault(kind, shot)
+    assert {"invalid", "away"} <= set(balls)  # the sample holds both kinds
+    for kind in ("invalid", "away"):
+        shot = balls[kind]
+        plain = shot_outcome(kinematics, params, shot.state, (0.9, 0.0), 0.45)
         noisy = shot_outcome(kinematics, params, shot.state, (0.9, 0.0), 0.45, noise_m=3e-3)
-        for key in ("incoming_invalid", "out_of_reach", "legal"):
-            assert noisy[key] == plain[shot.id][key], (shot.id, key)
+        assert plain["incoming_invalid"] == (kind == "invalid")
+        for key in ("incoming_invalid", "out_of_reach", "legal", "status"):
+            assert noisy[key] == plain[key], (shot.id, key)

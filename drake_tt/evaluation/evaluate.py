@@ -482,13 +482,12 @@ def _load_shots(config: EvaluateConfig):
     return data_file, found, shots
 
 
-def _build_models(config: EvaluateConfig):
-    """The cell and parameters, loaded and built once here as every worker will."""
+def _build_models(config: EvaluateConfig) -> None:
+    """Builds the cell's models once here, as every worker will."""
     from drake_tt.planning.ball_program import PlannerOptions
     from drake_tt.robot.cell import CellError, load_cell
     from drake_tt.robot.scene import ArmKinematics
 
-    params = load_params(config.params)
     cell = load_cell(config.cell)
     try:
         ArmKinematics(cell)
@@ -500,7 +499,6 @@ def _build_models(config: EvaluateConfig):
             f"--cell {cell.source or config.cell}: its models cannot be built: "
             f"{_first_line(str(err)) or type(err).__name__}"
         ) from None
-    return cell, params
 
 
 # The run -----------------------------------------------------------------------------
@@ -522,8 +520,9 @@ def evaluate(
     _check_numbers(config, params.geometry)
     data_file, found, shots = _load_shots(config)
     _check_out(out)
-    cell, params = _build_models(config)
-    settings = run_settings(config, data_file, cell, params)
+    from drake_tt.robot.cell import load_cell
+
+    settings = run_settings(config, data_file, load_cell(config.cell), params)
     digest = settings_hash(settings)
     known = _check_settings(out, settings)
     rows, bad = scan_results(results_path)
@@ -535,6 +534,7 @@ def evaluate(
             f"{foreign[0]['shot_id']}: settings_hash {foreign[0].get('settings_hash')}, "
             f"this run {digest[:16]}); give another --out",
         )
+    _build_models(config)
     check_address(config.address)
     if found.skipped:
         counts = ", ".join(f"{n} with a {why}" for why, n in found.skipped.items())
