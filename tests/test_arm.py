@@ -19,6 +19,9 @@ def kinematics():
 
 
 CELLS = ("kr6", "kr6_rail")  # the fixed arm and the arm on its linear axis
+# The closed-loop landing's distance from the planned one: README.md documents 0.2-1.2 mm
+# on the standard scenarios; a 1 % error in the racket velocity the ball sees moves it 6 mm.
+CLOSED_LOOP_LANDING_M = 0.003
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +54,28 @@ def test_arm_plan_within_limits_and_closed_loop_hit_lands_where_planned(rallies,
     assert arm.joint_names == kinematics.joint_names  # every joint of the cell, rail included
     assert loop is not None and loop.legal, loop.reason if loop else rally.message
     assert loop.hit is not None and loop.hit.detail == "front"  # really struck by the face
-    assert loop.landing_error_m < 0.05  # closed-loop landing within 5 cm of the plan
+    # README: every return lands 0.2-1.2 mm from the planned landing point.
+    assert loop.landing_error_m < CLOSED_LOOP_LANDING_M
     assert abs(loop.landing_time_after_hit - rally.ball.landing_time_after_hit) < 0.01
     assert loop.racket_position_error_m < 0.002  # tracking at the hit
     assert loop.arm_torque_peak_fraction <= 1.0
     assert rally.ok
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_re_simulated_ball_plans_land_within_a_tenth_of_a_millimetre(rallies, cell):
+    """The ball plan replayed by the ball simulator with the planned racket lands where
+    the plan says (README: within 0.03 mm)."""
+    from drake_tt.core.params import Params
+    from drake_tt.planning.verification import verify_ball_plan
+
+    params = Params()
+    errors = []
+    for s in STANDARD:
+        verification = verify_ball_plan(rallies[cell, s.name].ball, params)
+        assert verification.legal, verification.reason
+        errors.append(verification.error_m)
+    assert max(errors) < 1e-4, errors
 
 
 def test_closed_loop_keeps_the_open_and_closed_faces(rallies):
@@ -149,7 +169,7 @@ def test_cli_plan_with_the_arm(tmp_path):
     assert data["solve_time_s"]["arm"] > 0
     assert data["landing"]["simulation"] == "closed loop: legal return"
     assert data["status"] == "solved" and data["ball_status"] == "solved"
-    assert data["landing"]["error_m"] < 0.05
+    assert data["landing"]["error_m"] < CLOSED_LOOP_LANDING_M
     assert html.stat().st_size > 100_000
 
 
@@ -166,7 +186,9 @@ def test_demo_command_writes_replays_plot_and_table(tmp_path, capsys):
         < 0
         < rows["backspin"]["closed_loop_elevation_deg"]
     )
-    assert all(r["landing_plan_error_m"] < 0.05 for r in rows.values())
+    # README's demo table: 0.2 / 0.4 mm from the plan, 0.2 / 0.8 mm from the target.
+    assert all(r["landing_plan_error_m"] < CLOSED_LOOP_LANDING_M for r in rows.values())
+    assert all(r["landing_target_error_m"] < CLOSED_LOOP_LANDING_M for r in rows.values())
 
 
 def test_arm_replans_from_a_moving_state_and_the_closed_loop_plays_it(params, kinematics):
@@ -203,7 +225,7 @@ def test_arm_replans_from_a_moving_state_and_the_closed_loop_plays_it(params, ki
     played = simulate_closed_loop(loop, run.state[-1], end, q0=q0, v0=v0, start_time=t0)
     result = judge_closed_loop(loop, played, ball, params)
     assert result.legal, result.reason
-    assert result.landing_error_m < 0.005
+    assert result.landing_error_m < CLOSED_LOOP_LANDING_M
 
 
 def test_closed_loop_diagram_has_named_ports(params, kinematics):
