@@ -12,7 +12,7 @@ BALL = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5", "--spin", "0,-6
 
 
 def test_schemas_are_valid_json_schemas():
-    for kind in ("simulate", "plan"):
+    for kind in ("simulate", "plan", "play"):
         schema_validator(kind)
 
 
@@ -30,10 +30,21 @@ def test_contact_run_and_failed_plan_validate(tmp_path):
     assert validate_document(data) == "plan"
 
 
-def test_a_document_that_breaks_the_schema_is_caught():
+def test_a_document_that_breaks_the_schema_is_caught(tmp_path):
+    """A known-good document, written here, validates; the same document with a value the
+    schema does not allow is refused (so the validator is not a no-op)."""
     import pytest
     from jsonschema import ValidationError
 
-    with pytest.raises(ValidationError):
-        validate_document({"end": "teleported", "events": [], "trajectory": {}})
-    assert VALIDATED["simulate"] > 0
+    out = tmp_path / "good.json"
+    assert main(["simulate", *BALL, "--duration", "0.1", "--json", str(out)]) == 0
+    good = json.loads(out.read_text())
+    before = VALIDATED["simulate"]
+    assert validate_document(good) == "simulate" and VALIDATED["simulate"] == before + 1
+    for broken in (
+        {**good, "end": "teleported"},
+        {**good, "events": [{"kind": "table"}]},
+        {key: value for key, value in good.items() if key != "trajectory"},
+    ):
+        with pytest.raises(ValidationError):
+            validate_document(broken)
