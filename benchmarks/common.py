@@ -9,6 +9,8 @@ import platform
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
+# The layout of every result file; raised when a key changes meaning or moves.
+SCHEMA_VERSION = 2
 
 
 def machine() -> dict:
@@ -29,13 +31,32 @@ def machine() -> dict:
     }
 
 
+def versions() -> dict:
+    """The versions of drake_tt and of the libraries that set its numbers."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("drake_tt", "drake", "numpy", "numba"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def stamp() -> dict:
+    """What every result file starts with: its schema, the versions, machine and date."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "versions": versions(),
+        "machine": machine(),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
 def write_result(name: str, payload: dict) -> Path:
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.json"
-    payload = {
-        "machine": machine(),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        **payload,
-    }
+    payload = {**stamp(), **payload}
     path.write_text(json.dumps(payload, indent=2) + "\n")
     return path

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS, machine
+from benchmarks.common import RESULTS, SCHEMA_VERSION, stamp
 from drake_tt import Params
 from drake_tt.evaluation.real_shots import load_shots
 from drake_tt.planning.ball_program import BallRequest, PlannerOptions, out_of_reach, plan_ball
@@ -369,9 +369,17 @@ def main(argv=None) -> int:
         default=None,
         help="result file (default benchmarks/results/latest.json)",
     )
+    parser.add_argument(
+        "--startup",
+        action="store_true",
+        help="only the fresh-process figures (first ball plan, whole `drake-tt plan` "
+        "process), written into the result file's `startup` entry (seconds)",
+    )
     parser.add_argument("--scenarios", type=int, default=None)
     parser.add_argument("--shots", type=int, default=None)
     args = parser.parse_args(argv)
+    if args.startup:
+        return _startup_only(args.out or (RESULTS / "latest.json"), 3 if args.quick else 7)
     params = Params()
     n_scenarios = args.scenarios or (2 if args.quick else 20)
     n_shots = args.shots or (6 if args.quick else 200)
@@ -411,9 +419,9 @@ def main(argv=None) -> int:
     first = first_plan(3 if not args.quick else 1)
     print(f"  median {first['median']:.2f} s over {first['n']} fresh processes", flush=True)
     snopt = speeds["snopt"]
+    startup_result = startup(3 if args.quick else 7)
     result = {
-        "machine": machine(),
-        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **stamp(),
         "quick": args.quick,
         "plan_time_s": {
             "median_cold": snopt["plan_cold_s"]["median"],
@@ -436,6 +444,7 @@ def main(argv=None) -> int:
         },
         "baseline": {"median_s": base["median_s"], "ratio_median": base["ratio_median"]},
         "first_plan_s": first["median"],
+        "startup": startup_result,
         "real_shots": {
             cell: {k: v for k, v in s.items() if k in REAL_SHOT_KEYS} for cell, s in shots.items()
         },
@@ -480,6 +489,110 @@ def first_plan(repeats: int) -> dict:
         )
         times.append(float(done.stdout.strip().splitlines()[-1]))
     return {"median": float(np.median(times)), "each": times, "n": repeats}
+
+
+# The README's example: a ball plan with its check, no arm.
+PLAN_COMMAND = (
+    "plan --position 1.2,0.1,0.3 --velocity -4.5,0,1.5 --spin 0,-60,0 --target 0.9,-0.3 "
+    "--time 0.45 --no-arm"
+)
+# Targets (fresh process, kernels compiled): the first ball plan, and the whole command.
+FIRST_BALL_PLAN_TARGET_S = 0.100
+PLAN_PROCESS_TARGET_S = 0.8
+
+_FIRST_BALL_PLAN = """
+import sys, time
+started = time.perf_counter()
+import numpy as np
+from drake_tt.core.params import Params
+from drake_tt.planning.ball_program import BallRequest, plan_ball
+imported = time.perf_counter()
+request = BallRequest(np.array([1.2, 0.1, 0.3, -4.5, 0, 1.5, 0, -60, 0.0]), np.array([0.9, -0.3]),
+                      0.45)
+plan = plan_ball(request, Params())
+done = time.perf_counter()
+assert plan.status == "solved", plan.message
+print(imported - started, done - imported, "numba" in sys.modules)
+"""
+
+
+def first_ball_plan(repeats: int) -> dict:
+    """The first ``plan_ball`` in a fresh interpreter (its imports timed apart): seconds,
+    median of ``repeats`` processes, and whether numba was loaded for it."""
+    imports, plans, numba = [], [], []
+    for _ in range(repeats):
+        done = subprocess.run(
+            [sys.executable, "-c", _FIRST_BALL_PLAN], capture_output=True, text=True, check=True
+        )
+        a, b, c = done.stdout.split()[-3:]
+        imports.append(float(a))
+        plans.append(float(b))
+        numba.append(c == "True")
+    return {
+        "median_s": statistics.median(plans),
+        "each_s": plans,
+        "imports_median_s": statistics.median(imports),
+        "numba_loaded": any(numba),
+        "target_s": FIRST_BALL_PLAN_TARGET_S,
+        "met": statistics.median(plans) <= FIRST_BALL_PLAN_TARGET_S,
+        "n": repeats,
+    }
+
+
+def plan_process(repeats: int) -> dict:
+    """Wall and CPU seconds of the whole ``drake-tt plan ... --no-arm`` process (the
+    README's example), median of ``repeats`` runs after one not counted."""
+    command = [sys.executable, "-m", "drake_tt", *PLAN_COMMAND.split()]
+    walls, cpus = [], []
+    for i in range(repeats + 1):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        started = time.perf_counter()
+        subprocess.run(command, capture_output=True, check=True)
+        wall = time.perf_counter() - started
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if i:
+            walls.append(wall)
+            cpus.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return {
+        "command": f"drake-tt {PLAN_COMMAND}",
+        "median_wall_s": statistics.median(walls),
+        "each_wall_s": walls,
+        "median_cpu_s": statistics.median(cpus),
+        "target_s": PLAN_PROCESS_TARGET_S,
+        "met": statistics.median(walls) <= PLAN_PROCESS_TARGET_S,
+        "n": repeats,
+    }
+
+
+def startup(repeats: int) -> dict:
+    from drake_tt.planning import compile_kernels
+
+    kernels = {name: compile_kernels.status(name) for name in compile_kernels.MODULES}
+    first = first_ball_plan(repeats)
+    print(
+        f"  first ball plan in a fresh process: median {first['median_s'] * 1e3:.0f} ms "
+        f"(target {FIRST_BALL_PLAN_TARGET_S * 1e3:.0f} ms; imports before it "
+        f"{first['imports_median_s']:.2f} s; numba loaded: {first['numba_loaded']})",
+        flush=True,
+    )
+    process = plan_process(repeats)
+    print(
+        f"  whole `drake-tt plan --no-arm` process: median {process['median_wall_s']:.2f} s "
+        f"wall, {process['median_cpu_s']:.2f} s CPU (target {PLAN_PROCESS_TARGET_S} s)",
+        flush=True,
+    )
+    return {"kernels": kernels, "first_ball_plan": first, "plan_process": process}
+
+
+def _startup_only(out: Path, repeats: int) -> int:
+    print("fresh-process figures (kernels as built)", flush=True)
+    result = json.loads(out.read_text()) if out.exists() else {}
+    result["schema_version"] = SCHEMA_VERSION  # the file's layout; the rest keeps its stamp
+    result["startup"] = {**stamp(), **startup(repeats)}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
 
 
 def _pct(x):

@@ -87,12 +87,13 @@ class _Kernel:
 
 
 class _Loader:
-    def __init__(self, namespace: dict, exported, jit_only, sources, dependencies):
+    def __init__(self, namespace: dict, exported, signatures, jit_only, sources, dependencies):
         self.namespace = namespace
         self.module_name = namespace["__name__"]
         self.package_dir = Path(namespace["__file__"]).resolve().parent
         self.aot_name = "_" + self.module_name.rsplit(".", 1)[1].removesuffix("_kernels") + "_aot"
         self.exported = tuple(exported)
+        self.signatures = dict(signatures)
         self.functions = {n: namespace[n] for n in (*jit_only, *exported)}
         self.sources = [Path(namespace["__file__"]).resolve(), *sources]
         self.dependencies = dependencies  # {name: callable giving the dependency's loader}
@@ -144,7 +145,19 @@ class _Loader:
                 file=sys.stderr,
                 flush=True,
             )
+        # Every signature now (from the cache where it is there), so that none compiles
+        # later without the notice.
+        compile_signatures(dispatchers, self.signatures)
         return dispatchers
+
+
+def compile_signatures(dispatchers: dict, signatures: dict[str, str]) -> None:
+    """Compile (or load from numba's cache) each kernel for its signature's arguments."""
+    from numba.core import sigutils
+
+    for name, signature in signatures.items():
+        arguments, _ = sigutils.normalize_signature(signature)
+        dispatchers[name].compile(arguments)
 
 
 def _cached(dispatcher) -> bool:
@@ -158,16 +171,17 @@ def _cached(dispatcher) -> bool:
 def install(
     namespace: dict,
     exported: Iterable[str],
+    signatures: dict[str, str],
     jit_only: Iterable[str] = (),
     sources: Iterable[str | Path] = (),
     dependencies: dict | None = None,
 ) -> _Loader:
     """Put stand-ins for the ``exported`` kernels of the module whose globals are
-    ``namespace``; ``jit_only`` are its other functions (callees; compiled into the
-    exported ones). ``sources`` are other files compiled into its extension;
-    ``dependencies`` maps a global name to a function returning its numba dispatcher (a
-    callee from another kernel module)."""
-    loader = _Loader(namespace, exported, jit_only, sources, dependencies or {})
+    ``namespace`` (``signatures``: each one's, in numba's notation); ``jit_only`` are its
+    other functions (callees; compiled into the exported ones). ``sources`` are other
+    files compiled into its extension; ``dependencies`` maps a global name to a function
+    returning its numba dispatcher (a callee from another kernel module)."""
+    loader = _Loader(namespace, exported, signatures, jit_only, sources, dependencies or {})
     for name in loader.exported:
         namespace[name] = _Kernel(loader, name, namespace[name])
     namespace["_LOADER"] = loader

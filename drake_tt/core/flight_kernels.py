@@ -168,4 +168,14 @@ def rk4_defects(S, h, k_d, k_m, g):
 # The kernels the package calls; the others are their callees.
 EXPORTED = ("rk4_step", "rk4_step_sensitivities", "rollout_knots", "sample_flight", "rk4_defects")
 CALLEES = ("_mm", "_mv", "derivative", "jacobian")
-compiled.install(globals(), EXPORTED, jit_only=CALLEES)
+# Their signatures (C-contiguous float64 arrays, int64 step counts; numba's notation): the
+# extension module built at set-up accepts exactly these.
+A1, A2 = "f8[::1]", "f8[:, ::1]"
+SIGNATURES = {
+    "rk4_step": f"f8[:]({A1}, f8, f8, f8, f8)",
+    "rk4_step_sensitivities": f"Tuple((f8[:], f8[:, :], f8[:]))({A1}, f8, f8, f8, f8)",
+    "rollout_knots": f"Tuple((f8[:, :], f8[:, :, :], f8[:, :]))({A1}, f8, i8, f8, f8, f8)",
+    "sample_flight": f"Tuple((f8[:], f8[:, :]))({A1}, f8, f8, f8, f8, f8, f8, f8)",
+    "rk4_defects": f"Tuple((f8[:], f8[:, :]))({A2}, f8, f8, f8, f8)",
+}
+compiled.install(globals(), EXPORTED, SIGNATURES, jit_only=CALLEES)

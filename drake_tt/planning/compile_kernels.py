@@ -20,44 +20,30 @@ import time
 import warnings
 from pathlib import Path
 
-# The signatures the package calls the kernels with (C-contiguous float64 arrays; int64
-# step counts). The extension modules accept exactly these.
-A1, A2, A3, A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, ::1]", "f8[:, :, :, ::1]"
-R1, R2, R3 = "f8[:]", "f8[:, :]", "f8[:, :, :]"  # results
-FLIGHT = {
-    "rk4_step": f"{R1}({A1}, f8, f8, f8, f8)",
-    "rk4_step_sensitivities": f"Tuple(({R1}, {R2}, {R1}))({A1}, f8, f8, f8, f8)",
-    "rollout_knots": f"Tuple(({R2}, {R3}, {R2}))({A1}, f8, i8, f8, f8, f8)",
-    "sample_flight": f"Tuple(({R1}, {R2}))({A1}, f8, f8, f8, f8, f8, f8, f8)",
-    "rk4_defects": f"Tuple(({R1}, {R2}))({A2}, f8, f8, f8, f8)",
-}
+# The reach map's signatures (drake_tt.robot.reach), where that module does not list them.
+A1, A2, A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, :, ::1]"
 _GRID = f"{A1}, {A1}, {A1}, {A1}, {A4}"
 _PLACEMENT = f"{A1}, {A2}, {A1}, f8, f8, i8"
 REACH = {
-    "reach_margin": f"Tuple((f8, {R1}, f8))({_GRID}, {A1}, f8, f8, {_PLACEMENT})",
-    "reach_margins": f"{R1}({_GRID}, {A2}, {A1}, {A1}, {_PLACEMENT})",
+    "reach_margin": f"Tuple((f8, f8[:], f8))({_GRID}, {A1}, f8, f8, {_PLACEMENT})",
+    "reach_margins": f"f8[:]({_GRID}, {A2}, {A1}, {A1}, {_PLACEMENT})",
 }
-_SHOOT = f"{A1}, {A1}, i8, i8, i8, f8, f8, f8, {A1}, f8"
-_EVALUATE = f"{_SHOOT}, f8, {A1}, f8, {A1}"
-_EVALUATED = f"Tuple(({R1}, {R2}, f8, {R1}))"
-SHOOTING = {
-    "racket_reset": f"Tuple(({R1}, {R2}))({A1}, {A1}, f8, f8, {A1}, {A1}, f8)",
-    "rollout": f"Tuple(({R2}, {R3}, {R1}, {R2}, {R1}, {R2}, {R2}, {R3}, {R2}, {R3}))({_SHOOT})",
-    "constraint_count": "i8(i8, i8)",
-    "evaluate": f"{_EVALUATED}({_EVALUATE})",
-    "evaluate_with_reach": f"{_EVALUATED}({_EVALUATE}, {_GRID}, {_PLACEMENT})",
-}
-MODULES = {  # in build order: a module's callees first
-    "drake_tt.core.flight_kernels": FLIGHT,
-    "drake_tt.robot.reach": REACH,
-    "drake_tt.planning.shooting_kernels": SHOOTING,
-}
+MODULES = (  # in build order: a module's callees first
+    "drake_tt.core.flight_kernels",
+    "drake_tt.robot.reach",
+    "drake_tt.planning.shooting_kernels",
+)
 # Seconds each took to build ahead of time on a 2-core machine (for the set-up message).
 EXPECTED_S = {
     "drake_tt.core.flight_kernels": 25,
     "drake_tt.robot.reach": 15,
     "drake_tt.planning.shooting_kernels": 40,
 }
+
+
+def signatures(module) -> dict[str, str]:
+    """Each exported kernel's signature (numba's notation)."""
+    return getattr(module, "SIGNATURES", None) or REACH
 
 
 def _sources(module) -> list[Path]:
@@ -73,7 +59,7 @@ def _dispatchers(module) -> dict:
     loader = getattr(module, "_LOADER", None)
     if loader is not None:
         return loader.jit()
-    return {n: getattr(module, n) for n in MODULES[module.__name__]}
+    return {n: getattr(module, n) for n in signatures(module)}
 
 
 def status(name: str) -> str:
@@ -97,7 +83,7 @@ def build_aot(name: str) -> Path:
     cc = CC(_aot_name(module))
     cc.output_dir = str(here)
     cc.verbose = False
-    for kernel, signature in MODULES[name].items():
+    for kernel, signature in signatures(module).items():
         cc.export(kernel, signature)(dispatchers[kernel].py_func)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -107,13 +93,10 @@ def build_aot(name: str) -> Path:
 
 def build_jit(name: str) -> None:
     """numba's JIT cache of one kernel module, for the signatures above."""
-    from numba.core import sigutils
+    from drake_tt.core import compiled
 
     module = importlib.import_module(name)
-    dispatchers = _dispatchers(module)
-    for kernel, signature in MODULES[name].items():
-        arguments, _ = sigutils.normalize_signature(signature)
-        dispatchers[kernel].compile(arguments)
+    compiled.compile_signatures(_dispatchers(module), signatures(module))
 
 
 def main(argv=None) -> int:
@@ -141,7 +124,7 @@ def main(argv=None) -> int:
             end=" ",
             flush=True,
         )
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         how = "extension module"
         if args.jit:
             build_jit(name)
@@ -153,7 +136,11 @@ def main(argv=None) -> int:
                 print(f"\n  (no extension module: {error}; numba's cache instead)", end=" ")
                 build_jit(name)
                 how = "numba cache"
-        print(f"done in {time.perf_counter() - started:.0f} s ({how})", flush=True)
+        print(
+            f"done in {time.perf_counter() - started:.0f} s ({how}; "
+            f"{time.process_time() - cpu:.0f} s of CPU)",
+            flush=True,
+        )
     print(f"kernels ready ({time.perf_counter() - total:.0f} s)")
     return 0
 

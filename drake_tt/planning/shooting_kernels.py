@@ -375,9 +375,26 @@ def _flight(name):
 
 EXPORTED = ("racket_reset", "rollout", "constraint_count", "evaluate", "evaluate_with_reach")
 CALLEES = ("_skew", "_clamped", "_stage", "_phase")
+# Their signatures (numba's notation; see drake_tt.core.flight_kernels.SIGNATURES).
+A1, A2, A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, :, ::1]"
+_SHOOT = f"{A1}, {A1}, i8, i8, i8, f8, f8, f8, {A1}, f8"
+_EVALUATE = f"{_SHOOT}, f8, {A1}, f8, {A1}"
+_REACH = f"{A1}, {A1}, {A1}, {A1}, {A4}, {A1}, {A2}, {A1}, f8, f8, i8"
+_EVALUATED = "Tuple((f8[:], f8[:, :], f8, f8[:]))"
+_ROLLED = ", ".join(
+    ["f8[:, :], f8[:, :, :], f8[:], f8[:, :], f8[:], f8[:, :]"] + 2 * ["f8[:, :], f8[:, :, :]"]
+)
+SIGNATURES = {
+    "racket_reset": f"Tuple((f8[:], f8[:, :]))({A1}, {A1}, f8, f8, {A1}, {A1}, f8)",
+    "rollout": f"Tuple(({_ROLLED}))({_SHOOT})",
+    "constraint_count": "i8(i8, i8)",
+    "evaluate": f"{_EVALUATED}({_EVALUATE})",
+    "evaluate_with_reach": f"{_EVALUATED}({_EVALUATE}, {_REACH})",
+}
 compiled.install(
     globals(),
     EXPORTED,
+    SIGNATURES,
     jit_only=CALLEES,
     sources=[
         Path(flight_kernels.__file__),
