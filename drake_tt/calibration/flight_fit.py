@@ -1,20 +1,31 @@
 """Flight and table coefficients fitted to measured 3-D ball trajectories
 (``drake-tt fit flight``; docs/models.md §1).
 
-Data: a JSON file ``{"trajectories": [{"t": [...], "p": [[x, y, z], ...], "spin": [wx, wy,
-wz]}, ...]}`` in drake_tt's world frame (m, s; table surface z = 0). ``spin`` (rad/s) is
-optional: a measured spin is held fixed, a missing one is fitted per trajectory.
+Data: JSON in drake_tt's world frame (m, s; table surface z = 0), either
+
+- ``{"trajectories": [{"t": [...], "p": [[x, y, z], ...], "spin": [wx, wy, wz]}, ...]}``:
+  ``spin`` (rad/s) is optional: a measured spin is held fixed, a missing one is fitted per
+  trajectory; or
+- the document ``drake-tt simulate --json`` writes: the simulated run is one trajectory,
+  its initial spin known (held), cut at its first contact other than a bounce on the
+  table's surface (the fit's forward model knows only those).
+
+Every coordinate must lie within ±MAX_DISTANCE m, every spin component within ±MAX_SPIN
+rad/s, and a trajectory may span at most MAX_TRACK_DURATION s (one flight; see
+:mod:`drake_tt.calibration.checks`).
 
 Unknowns: k_D and k_M shared by all trajectories, the table's e_t and μ when any trajectory
 bounces on it, and each trajectory's initial position and velocity (and spin). The model is
 the project's own: the compiled RK4 flight of :mod:`drake_tt.core.flight` and
 :func:`drake_tt.core.physics.table_bounce` at each crossing of the ball's centre through
-z = r over the table. The fit is Levenberg–Marquardt on the position residuals; each step
-is a box-bounded linear least-squares problem solved as a Drake MathematicalProgram, with
-the Jacobian by central differences of the forward model.
+z = r over the table. The fit is ``scipy.optimize.least_squares`` (trust-region
+reflective, box bounds on the coefficients and spins) on the position residuals, with the
+Jacobian by central differences of the forward model, each trajectory's own unknowns
+perturbed on that trajectory alone.
 
 Without a measured spin and without a bounce, k_M and the spin only appear as their product
-in the flight: the fit refuses such data rather than return an arbitrary split.
+in the flight: the fit refuses such data rather than return an arbitrary split. A finished
+fit lists why it is not to be trusted, if it is not (:attr:`FlightFit.warnings`).
 """
 
 from __future__ import annotations
@@ -26,13 +37,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.solvers import MathematicalProgram, Solve
+from scipy.optimize import least_squares
 
+from drake_tt.calibration import checks
 from drake_tt.core import flight, physics
 from drake_tt.core.params import ParameterError, Params
 
 MAX_STEP = 2e-3  # s, RK4 step of the forward model
-MAX_SPIN = 1000.0  # rad/s, bound on a fitted spin
+
+# The shared coefficients and the range a fit may move each in: wide around the measured
+# values of a smooth 40 mm ball (k_D 0.14-0.16 1/m, k_M 0.001-0.002, e_t 0.93, mu 0.25).
+GLOBAL_NAMES = ("drag_coefficient", "magnus_coefficient", "table_restitution", "table_friction")
+GLOBAL_LOWER = np.array([0.0, -0.01, 0.0, 0.0])
+GLOBAL_UPPER = np.array([1.0, 0.05, 1.0, 2.0])
+# Central-difference steps: of the coefficients, of a position/velocity, of a spin.
+GLOBAL_STEP = np.array([1e-3, 1e-5, 1e-3, 1e-3])
+LOCAL_STEP = np.array([1e-5] * 6 + [1e-2] * 3)
+LOCAL_NAMES = ("x", "y", "z", "vx", "vy", "vz", "spin_x", "spin_y", "spin_z")
 
 
 @dataclass(frozen=True)
@@ -44,38 +65,81 @@ class Track:
     spin: np.ndarray | None = None
 
 
+def _simulated_run(path: Path, document: dict) -> dict:
+    """The trajectory item of a ``drake-tt simulate --json`` document, cut at its first
+    contact other than a table-surface bounce."""
+    try:
+        traj = document["trajectory"]
+        t = np.asarray(traj["time"], dtype=float)
+        p = np.asarray(traj["position"], dtype=float)
+        spin = np.asarray(traj["spin"], dtype=float)[0]
+        cut = [
+            float(e["time"])
+            for e in document.get("events", [])
+            if (e.get("kind"), e.get("detail")) != ("table", "surface")
+        ]
+    except (KeyError, TypeError, ValueError, IndexError):
+        raise ParameterError(
+            f"{path}: a 'drake-tt simulate --json' document needs 'trajectory' with "
+            "'time', 'position' and 'spin' lists"
+        ) from None
+    if cut and t.ndim == 1 and p.shape[:1] == t.shape:
+        keep = t <= min(cut) + 1e-9
+        t, p = t[keep], p[keep]
+    return {"t": t, "p": p, "spin": spin}
+
+
 def load_tracks(path: str | Path) -> list[Track]:
+    """The trajectories of one file; bad input raises a one-line :class:`ParameterError`
+    naming the file, the trajectory, the place of a bad value and the allowed range."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
-        raise ParameterError(f"--data: no such file {str(path)!r}") from None
+        raise ParameterError(f"no such file {str(path)!r}") from None
     except IsADirectoryError:
-        raise ParameterError(f"--data: {str(path)!r} is a directory, not a JSON file") from None
+        raise ParameterError(f"{str(path)!r} is a directory, not a JSON file") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ParameterError(f"--data: {path} is not valid JSON: {err}") from None
-    items = data.get("trajectories") if isinstance(data, dict) else None
+        raise ParameterError(f"{path} is not valid JSON: {err}") from None
+    if isinstance(data, dict) and "trajectory" in data and "trajectories" not in data:
+        items = [_simulated_run(path, data)]
+    else:
+        items = data.get("trajectories") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
-        raise ParameterError(f"--data: {path} needs a non-empty list 'trajectories'")
+        raise ParameterError(
+            f"{path} needs a non-empty list 'trajectories' (or to be a "
+            "'drake-tt simulate --json' document)"
+        )
     tracks = []
     for i, item in enumerate(items):
+        where = f"{path} trajectory {i}"
         try:
             t = np.asarray(item["t"], dtype=float)
             p = np.asarray(item["p"], dtype=float)
             spin = None if item.get("spin") is None else np.asarray(item["spin"], dtype=float)
-        except (KeyError, TypeError, ValueError):
-            raise ParameterError(
-                f"--data: trajectory {i} needs 't' (N numbers) and 'p' (N x 3 numbers)"
-            ) from None
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise ParameterError(f"{where} needs 't' (N numbers) and 'p' (N x 3 numbers)") from None
         if t.ndim != 1 or p.shape != (t.size, 3) or t.size < 8:
             raise ParameterError(
-                f"--data: trajectory {i}: 't' has {t.size} times and 'p' shape "
+                f"{where}: 't' has {t.size} times and 'p' shape "
                 f"{p.shape}; needs N >= 8 times and N x 3 positions"
             )
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p)) and np.all(np.diff(t) > 0)):
-            raise ParameterError(f"--data: trajectory {i}: times must increase, values be finite")
-        if spin is not None and spin.shape != (3,):
-            raise ParameterError(f"--data: trajectory {i}: 'spin' must be 3 numbers (rad/s)")
+        checks.check_range(
+            p, checks.MAX_DISTANCE, "m", lambda k, w=where: f"{w} p[{k // 3}][{k % 3}]"
+        )
+        if spin is not None:
+            if spin.shape != (3,):
+                raise ParameterError(f"{where}: 'spin' must be 3 numbers (rad/s)")
+            checks.check_range(spin, checks.MAX_SPIN, "rad/s", lambda k, w=where: f"{w} spin[{k}]")
+        if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0)):
+            raise ParameterError(f"{where}: the times 't' must be finite and increase")
+        duration = float(t[-1] - t[0])
+        if duration > checks.MAX_TRACK_DURATION:
+            raise ParameterError(
+                f"{where}: 't' spans {duration:g} s, more than the "
+                f"{checks.MAX_TRACK_DURATION:g} s any single flight lasts (give each "
+                "flight between two contacts as its own trajectory)"
+            )
         tracks.append(Track(t - t[0], p, spin))
     return tracks
 
@@ -109,7 +173,7 @@ def simulate_track(x0: np.ndarray, times: np.ndarray, params: Params) -> np.ndar
     return out
 
 
-def _initial_guess(track: Track, params: Params) -> np.ndarray:
+def _initial_guess(track: Track) -> np.ndarray:
     """Position and velocity at t = 0 from a quadratic through the first 8 samples."""
     t, p = track.times[:8], track.positions[:8]
     coeff = np.polyfit(t, p, 2)
@@ -118,15 +182,17 @@ def _initial_guess(track: Track, params: Params) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FlightFit:
-    """The fitted coefficients, per-trajectory spins and the residual (m)."""
+    """The fitted coefficients, per-trajectory spins, the residual (m) and why the fit is
+    not to be trusted, if it is not."""
 
     params: Params
     spins: np.ndarray  # (N, 3) rad/s: measured ones as given, the others fitted
-    rms_error: float  # m, over every sample
+    rms_error: float  # m, RMS length of the 3-D position error over every sample
     per_track_rms: np.ndarray  # (N,) m
     bounces: int  # table bounces in the fitted trajectories
     fitted: tuple[str, ...]  # which coefficients were fitted
-    iterations: int
+    iterations: int  # evaluations of the model by the solver (its Jacobians not counted)
+    warnings: tuple[checks.FitWarning, ...] = ()
 
     def summary(self) -> dict:
         b, t = self.params.ball, self.params.table
@@ -140,6 +206,7 @@ class FlightFit:
             "trajectories": int(self.spins.shape[0]),
             "bounces": self.bounces,
             "iterations": self.iterations,
+            "warnings": [w.message for w in self.warnings],
         }
 
 
@@ -155,111 +222,99 @@ def _with(params: Params, theta_global: np.ndarray) -> Params:
 SPIN_STARTS = (-200.0, -100.0, 0.0, 100.0, 200.0)  # rad/s about y, for unknown spins
 
 
-def _levenberg_marquardt(tracks, params, theta_g, free_g, locals_, iterations):
-    """LM over the free coefficients and every trajectory's own unknowns; returns
-    (coefficients, per-trajectory unknowns, residual, cost, iterations)."""
-    g_lo = np.array([0.0, -0.01, 0.0, 0.0])
-    g_hi = np.array([1.0, 0.05, 1.0, 2.0])
-    theta_g = np.asarray(theta_g, dtype=float).copy()
-    locals_ = [np.asarray(x, dtype=float).copy() for x in locals_]
+@dataclass(frozen=True)
+class _Layout:
+    """The unknowns of one least-squares problem: the free shared coefficients first, then
+    each trajectory's position, velocity (and spin when it is not measured)."""
 
-    def state0(i, theta_l):
-        tr = tracks[i]
-        spin = tr.spin if tr.spin is not None else theta_l[6:9]
-        return np.concatenate([theta_l[0:6], spin])
+    tracks: list[Track]
+    params: Params
+    theta_g: np.ndarray  # (4,) the shared coefficients; the free ones are unknowns
+    free_g: np.ndarray  # (4,) bool
 
-    def residual(i, theta_g_, theta_l):
-        p = _with(params, theta_g_)
-        return (
-            simulate_track(state0(i, theta_l), tracks[i].times, p) - tracks[i].positions
-        ).ravel()
+    @property
+    def sizes(self) -> list[int]:
+        return [6 if tr.spin is not None else 9 for tr in self.tracks]
 
-    n_g = int(free_g.sum())
-    sizes = [x.size for x in locals_]
-    offsets = np.concatenate([[n_g], n_g + np.cumsum(sizes)])
-    n = int(offsets[-1])
-    rows = [tr.times.size * 3 for tr in tracks]
-    row_off = np.concatenate([[0], np.cumsum(rows)])
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.concatenate(
+            [[int(self.free_g.sum())], int(self.free_g.sum()) + np.cumsum(self.sizes)]
+        )
 
-    def total(theta_g_, locals__):
-        return np.concatenate([residual(i, theta_g_, locals__[i]) for i in range(len(tracks))])
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        theta = self.theta_g.copy()
+        theta[self.free_g] = x[: int(self.free_g.sum())]
+        off = self.offsets
+        return theta, [x[off[i] : off[i + 1]] for i in range(len(self.tracks))]
 
-    res = total(theta_g, locals_)
-    cost = float(res @ res)
-    lam = 1e-3
-    done = 0
-    g_scale = np.array([1e-3, 1e-5, 1e-3, 1e-3])
-    for iteration in range(1, iterations + 1):
-        done = iteration
-        J = np.zeros((res.size, n))
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = [GLOBAL_LOWER[self.free_g]]
+        hi = [GLOBAL_UPPER[self.free_g]]
+        for size in self.sizes:
+            lo.append(np.r_[np.full(6, -np.inf), np.full(size - 6, -checks.MAX_SPIN)])
+            hi.append(np.r_[np.full(6, np.inf), np.full(size - 6, checks.MAX_SPIN)])
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def names(self) -> list[str]:
+        out = [n for n, f in zip(GLOBAL_NAMES, self.free_g, strict=True) if f]
+        for i, size in enumerate(self.sizes):
+            out += [f"trajectory {i} {LOCAL_NAMES[q]}" for q in range(size)]
+        return out
+
+    def track_residual(self, i: int, theta_g: np.ndarray, local: np.ndarray) -> np.ndarray:
+        tr = self.tracks[i]
+        spin = tr.spin if tr.spin is not None else local[6:9]
+        x0 = np.concatenate([local[0:6], spin])
+        return (simulate_track(x0, tr.times, _with(self.params, theta_g)) - tr.positions).ravel()
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        theta, locals_ = self.split(x)
+        return np.concatenate([self.track_residual(i, theta, xl) for i, xl in enumerate(locals_)])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """Central differences; a trajectory's own unknowns move its rows only."""
+        theta, locals_ = self.split(x)
+        rows = np.concatenate([[0], np.cumsum([tr.times.size * 3 for tr in self.tracks])])
+        J = np.zeros((int(rows[-1]), x.size))
         col = 0
-        for q in np.flatnonzero(free_g):
-            d = g_scale[q]
-            up, dn = theta_g.copy(), theta_g.copy()
-            up[q] += d
-            dn[q] -= d
-            J[:, col] = (total(up, locals_) - total(dn, locals_)) / (2 * d)
+        for q in np.flatnonzero(self.free_g):
+            up, dn = theta.copy(), theta.copy()
+            up[q] += GLOBAL_STEP[q]
+            dn[q] -= GLOBAL_STEP[q]
+            for i, xl in enumerate(locals_):
+                J[rows[i] : rows[i + 1], col] = (
+                    self.track_residual(i, up, xl) - self.track_residual(i, dn, xl)
+                ) / (2 * GLOBAL_STEP[q])
             col += 1
-        for i, x in enumerate(locals_):
-            for q in range(x.size):
-                d = 1e-5 if q < 6 else 1e-2
-                up, dn = x.copy(), x.copy()
-                up[q] += d
-                dn[q] -= d
-                J[row_off[i] : row_off[i + 1], offsets[i] + q] = (
-                    residual(i, theta_g, up) - residual(i, theta_g, dn)
-                ) / (2 * d)
-        # Column scaling keeps the step's QP well conditioned.
-        scale = np.maximum(np.linalg.norm(J, axis=0), 1e-12)
-        Js = J / scale
-        lo = np.full(n, -np.inf)
-        hi = np.full(n, np.inf)
-        gq = np.flatnonzero(free_g)
-        lo[:n_g] = (g_lo[gq] - theta_g[gq]) * scale[:n_g]
-        hi[:n_g] = (g_hi[gq] - theta_g[gq]) * scale[:n_g]
-        for i, x in enumerate(locals_):
-            if x.size == 9:
-                lo[offsets[i] + 6 : offsets[i] + 9] = (-MAX_SPIN - x[6:9]) * scale[
-                    offsets[i] + 6 : offsets[i] + 9
-                ]
-                hi[offsets[i] + 6 : offsets[i] + 9] = (MAX_SPIN - x[6:9]) * scale[
-                    offsets[i] + 6 : offsets[i] + 9
-                ]
-        improved = False
-        for _ in range(8):
-            prog = MathematicalProgram()
-            step = prog.NewContinuousVariables(n, "step")
-            # min |Js step + res|² + lam |step|²: the LM step as a box-bounded least squares.
-            A = np.vstack([Js, math.sqrt(lam) * np.eye(n)])
-            b = np.concatenate([-res, np.zeros(n)])
-            prog.Add2NormSquaredCost(A, b, step)
-            prog.AddBoundingBoxConstraint(lo, hi, step)
-            result = Solve(prog)
-            delta = result.GetSolution(step) / scale
-            trial_g = theta_g.copy()
-            trial_g[gq] += delta[:n_g]
-            trial_l = [x + delta[offsets[i] : offsets[i + 1]] for i, x in enumerate(locals_)]
-            trial_res = total(trial_g, trial_l)
-            trial_cost = float(trial_res @ trial_res)
-            if trial_cost < cost:
-                shrink = (cost - trial_cost) / max(cost, 1e-300)
-                theta_g, locals_, res, cost = trial_g, trial_l, trial_res, trial_cost
-                lam = max(lam / 3.0, 1e-9)
-                improved = True
-                break
-            lam *= 4.0
-        if not improved or shrink < 1e-10:
-            break
-    return theta_g, locals_, res, cost, done
+        for i, xl in enumerate(locals_):
+            for q in range(xl.size):
+                up, dn = xl.copy(), xl.copy()
+                up[q] += LOCAL_STEP[q]
+                dn[q] -= LOCAL_STEP[q]
+                J[rows[i] : rows[i + 1], col] = (
+                    self.track_residual(i, theta, up) - self.track_residual(i, theta, dn)
+                ) / (2 * LOCAL_STEP[q])
+                col += 1
+        return J
+
+    def solve(self, x0: np.ndarray, max_nfev: int):
+        lo, hi = self.bounds()
+        return least_squares(
+            self.residual,
+            np.clip(x0, lo, hi),
+            jac=self.jacobian,
+            bounds=(lo, hi),
+            method="trf",
+            x_scale="jac",
+            max_nfev=max_nfev,
+        )
 
 
-def fit_flight(
-    tracks: list[Track], params: Params | None = None, iterations: int = 40
-) -> FlightFit:
-    """Levenberg–Marquardt fit of k_D, k_M (and e_t, μ when the data bounce)."""
-    params = params or Params()
+def count_bounces(tracks: list[Track], params: Params) -> int:
+    """Table bounces seen in the data: local minima of the height within 3 cm of z = r."""
     r = params.ball.radius
-    bounces = sum(
+    return sum(
         int(
             np.sum(
                 (tr.positions[1:-1, 2] < tr.positions[:-2, 2])
@@ -269,15 +324,21 @@ def fit_flight(
         )  # fmt: skip
         for tr in tracks
     )
+
+
+def fit_flight(
+    tracks: list[Track], params: Params | None = None, iterations: int = 40
+) -> FlightFit:
+    """Least-squares fit of k_D, k_M (and e_t, μ when the data bounce); ``iterations``
+    bounds the solver's evaluations of the model."""
+    params = params or Params()
+    bounces = count_bounces(tracks, params)
     if bounces == 0 and all(tr.spin is None for tr in tracks):
         raise ParameterError(
-            "--data: no trajectory has a measured 'spin' or a table bounce: the flight alone "
+            "tracks: no trajectory has a measured 'spin' or a table bounce: the flight alone "
             "fixes only the product k_M * spin, not k_M"
         )
     fit_table = bounces > 0
-    names = ("drag_coefficient", "magnus_coefficient") + (
-        ("table_restitution", "table_friction") if fit_table else ()
-    )
     theta_g = np.array(
         [params.ball.drag_coefficient, params.ball.magnus_coefficient,
          params.table.restitution, params.table.friction]
@@ -288,41 +349,63 @@ def fit_flight(
     # no spin can settle on the wrong one.
     locals_ = []
     for tr in tracks:
-        x = _initial_guess(tr, params)
-        if tr.spin is not None:
-            starts = [x]
-        else:
-            starts = [np.concatenate([x, [0.0, w_y, 0.0]]) for w_y in SPIN_STARTS]
-        best = None
-        for start in starts:
-            _, (local,), _, cost, _ = _levenberg_marquardt(
-                [tr], params, theta_g, np.zeros(4, bool), [start], 15
-            )
-            if best is None or cost < best[1]:
-                best = (local, cost)
-        locals_.append(best[0])
-    theta_g, locals_, res, cost, done = _levenberg_marquardt(
-        tracks, params, theta_g, free_g, locals_, iterations
+        alone = _Layout([tr], params, theta_g, np.zeros(4, bool))
+        x = _initial_guess(tr)
+        starts = [x] if tr.spin is not None else [np.r_[x, 0.0, w_y, 0.0] for w_y in SPIN_STARTS]
+        best = min((alone.solve(start, 15) for start in starts), key=lambda res: res.cost)
+        locals_.append(best.x)
+    layout = _Layout(tracks, params, theta_g, free_g)
+    result = layout.solve(np.concatenate([theta_g[free_g], *locals_]), iterations)
+    theta, fitted_locals = layout.split(result.x)
+    res = result.fun
+    rows = np.concatenate([[0], np.cumsum([tr.times.size * 3 for tr in tracks])])
+    spins = np.array(
+        [
+            tr.spin if tr.spin is not None else xl[6:9]
+            for tr, xl in zip(tracks, fitted_locals, strict=True)
+        ]
     )
-    row_off = np.concatenate([[0], np.cumsum([tr.times.size * 3 for tr in tracks])])
-
-    def state0(i, theta_l):
-        tr = tracks[i]
-        return np.concatenate([theta_l[0:6], tr.spin if tr.spin is not None else theta_l[6:9]])
-
-    fitted_params = _with(params, theta_g)
-    spins = np.array([state0(i, x)[6:9] for i, x in enumerate(locals_)])
     per_track = np.array(
-        [math.sqrt(np.mean(res[row_off[i] : row_off[i + 1]] ** 2) * 3) for i in range(len(tracks))]
+        [math.sqrt(np.mean(res[rows[i] : rows[i + 1]] ** 2) * 3) for i in range(len(tracks))]
     )
+    rms = math.sqrt(float(res @ res) / (res.size / 3))
+    # Why the result is not to be trusted, if it is not.
+    warnings: list[checks.FitWarning] = []
+    if result.status == 0:
+        warnings.append(
+            checks.FitWarning(
+                checks.Problem.NOT_CONVERGED,
+                f"the solver stopped after {result.nfev} evaluations without converging "
+                "(raise --iterations)",
+            )
+        )
+    names = layout.names()
+    lo, hi = layout.bounds()
+    bounded = np.flatnonzero(np.isfinite(lo))
+    warnings += checks.at_bounds(
+        result.x[bounded], lo[bounded], hi[bounded], [names[j] for j in bounded]
+    )
+    if not rms <= params.ball.radius:
+        worst = int(np.argmax(per_track))
+        warnings.append(
+            checks.FitWarning(
+                checks.Problem.RESIDUAL,
+                f"position RMSE {1e3 * rms:.4g} mm is above the ball's radius "
+                f"({1e3 * params.ball.radius:g} mm; measured tracks fit to 5-6 mm): the data "
+                f"are not flights of this model (worst: trajectory {worst}, "
+                f"{1e3 * per_track[worst]:.4g} mm)",
+            )
+        )
+    warnings += checks.undetermined(result.jac, names)
     return FlightFit(
-        params=fitted_params,
+        params=_with(params, theta),
         spins=spins,
-        rms_error=math.sqrt(cost / (res.size / 3)),
+        rms_error=rms,
         per_track_rms=per_track,
         bounces=bounces,
-        fitted=names,
-        iterations=done,
+        fitted=tuple(n for n, f in zip(GLOBAL_NAMES, free_g, strict=True) if f),
+        iterations=int(result.nfev),
+        warnings=tuple(warnings),
     )
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.solvers import MathematicalProgram, Solve
 
+from drake_tt.calibration import checks
 from drake_tt.core import physics
 from drake_tt.core.params import _RANGES, MAX_RACKET_ALPHA, ParameterError, Params, RacketParams
 
@@ -77,7 +77,9 @@ _ARRAYS = ("spin_in", "spin_out", "velocity_in", "velocity_out")
 
 
 def load_bounces(path: str | Path) -> Bounces:
-    """Reads a CSV in the tt_rackets layout; one-line :class:`ParameterError` on bad input."""
+    """Reads a CSV in the tt_rackets layout. Bad input raises a one-line
+    :class:`ParameterError` naming the file (and the line and column of a bad value):
+    spins must lie within ±MAX_SPIN rad/s and velocities within ±MAX_BALL_SPEED m/s."""
     path = Path(path)
     try:
         with path.open(newline="") as f:
@@ -85,7 +87,7 @@ def load_bounces(path: str | Path) -> Bounces:
             missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
             if missing:
                 raise ParameterError(
-                    f"--data: {path} lacks the column(s) {', '.join(missing)} "
+                    f"{path} lacks the column(s) {', '.join(missing)} "
                     f"(the tt_rackets layout needs {', '.join(COLUMNS)})"
                 )
             rows = []
@@ -94,23 +96,32 @@ def load_bounces(path: str | Path) -> Bounces:
                     values = [float(record[c]) for c in COLUMNS]
                 except (TypeError, ValueError):
                     raise ParameterError(
-                        f"--data: {path} line {line}: every column must be a number"
+                        f"{path} line {line}: every column must be a number"
                     ) from None
-                if not all(math.isfinite(v) for v in values):
-                    raise ParameterError(f"--data: {path} line {line}: a value is not finite")
                 rows.append(values)
     except FileNotFoundError:
-        raise ParameterError(f"--data: no such file {str(path)!r}") from None
+        raise ParameterError(f"no such file {str(path)!r}") from None
     except IsADirectoryError:
-        raise ParameterError(f"--data: {str(path)!r} is a directory, not a CSV file") from None
+        raise ParameterError(f"{str(path)!r} is a directory, not a CSV file") from None
     except UnicodeDecodeError:
-        raise ParameterError(f"--data: {str(path)!r} is not a text (CSV) file") from None
-    if len(rows) < 5:
-        raise ParameterError(f"--data: {path} has {len(rows)} bounces; a fit needs at least 5")
-    a = np.array(rows)
+        raise ParameterError(f"{str(path)!r} is not a text (CSV) file") from None
+    a = np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
+    for cols, limit, unit in ((slice(0, 6), checks.MAX_SPIN, "rad/s"),
+                              (slice(6, 10), checks.MAX_BALL_SPEED, "m/s")):  # fmt: skip
+        names, block = COLUMNS[cols], a[:, cols]
+        checks.check_range(
+            block,
+            limit,
+            unit,
+            lambda i, names=names: (
+                f"{path} line {i // len(names) + 2} column {names[i % len(names)]}"
+            ),
+        )
+    if len(a) < 5:
+        raise ParameterError(f"{path} has {len(a)} bounces; a fit needs at least 5")
     if np.any(a[:, 7] >= 0.0):
         raise ParameterError(
-            f"--data: {path}: viz must be negative (the ball moves into the face, normal +z)"
+            f"{path}: viz must be negative (the ball moves into the face, normal +z)"
         )
     zero, nan = np.zeros(len(a)), np.full(len(a), np.nan)
     return Bounces(
@@ -129,13 +140,18 @@ def _slip(b: Bounces, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return sx, sy, np.sqrt(sx**2 + sy**2)
 
 
-def fit_racket(
-    bounces: Bounces,
-    params: Params | None = None,
-    model: RacketModel = RacketModel.MEASURED,
-) -> RacketParams:
-    """The least-squares racket map for ``bounces`` (ball and blade from ``params``)."""
-    params = params or Params()
+# The five coefficients of the map, in the order of the fit's columns.
+COEFFICIENTS = (
+    "impulse_coefficient",
+    "impulse_slip_slope",
+    "restitution",
+    "restitution_speed_slope",
+    "normal_spin_damping",
+)
+
+
+def _design(bounces: Bounces, params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """The linear least-squares problem A θ ≈ b of the map (rows in m/s)."""
     ball = params.ball
     m, r = ball.mass, ball.radius
     gain = m * r / ball.inertia  # k = gain * alpha
@@ -146,8 +162,7 @@ def fit_racket(
         bounces.velocity_out,
     )
     sx, sy, s = _slip(bounces, r)
-    n = len(bounces)
-    zero = np.zeros(n)
+    zero = np.zeros(len(bounces))
     # Columns: k_p, dk_p/ds, e_r, de_r/dv_n, d.
     rows = [
         (np.column_stack([-sx / m, -sx * s / m, zero, zero, zero]), v_out[:, 0] - u[:, 0]),
@@ -162,46 +177,83 @@ def fit_racket(
         (np.column_stack([zero, zero, -u[:, 2], -np.abs(u[:, 2]) * u[:, 2], zero]), v_out[:, 2]),
         (np.column_stack([zero, zero, zero, zero, -r * w[:, 2]]), r * (w_out[:, 2] - w[:, 2])),
     ]
-    A = np.vstack([a for a, _ in rows])
-    b = np.concatenate([b for _, b in rows])
+    return np.vstack([a for a, _ in rows]), np.concatenate([b for _, b in rows])
+
+
+def _bounds(params: Params, model: RacketModel) -> tuple[np.ndarray, np.ndarray]:
+    """The allowed range of each coefficient (a single point for those held at zero)."""
+    lower = np.array([0.0] + [_RANGES[("racket", c)][0] for c in COEFFICIENTS[1:]])
+    upper = np.array(
+        [MAX_RACKET_ALPHA * params.ball.mass]
+        + [_RANGES[("racket", c)][1] for c in COEFFICIENTS[1:]]
+    )
+    if model is RacketModel.CONSTANT:
+        lower[[1, 3, 4]] = upper[[1, 3, 4]] = 0.0
+    return lower, upper
+
+
+def fit_racket(
+    bounces: Bounces,
+    params: Params | None = None,
+    model: RacketModel = RacketModel.MEASURED,
+) -> RacketParams:
+    """The least-squares racket map for ``bounces`` (ball and blade from ``params``)."""
+    params = params or Params()
+    A, b = _design(bounces, params)
     # Scale the columns to order one so the QP is well conditioned.
     scale = np.maximum(np.abs(A).max(axis=0), 1e-12)
     prog = MathematicalProgram()
     y = prog.NewContinuousVariables(5, "theta_scaled")
     prog.Add2NormSquaredCost(A / scale, b, y)
-    lower = np.array(
-        [
-            0.0,
-            _RANGES[("racket", "impulse_slip_slope")][0],
-            0.0,
-            _RANGES[("racket", "restitution_speed_slope")][0],
-            0.0,
-        ]
-    )
-    upper = np.array(
-        [
-            MAX_RACKET_ALPHA * m,
-            _RANGES[("racket", "impulse_slip_slope")][1],
-            1.0,
-            _RANGES[("racket", "restitution_speed_slope")][1],
-            _RANGES[("racket", "normal_spin_damping")][1],
-        ]
-    )
-    if model is RacketModel.CONSTANT:
-        lower[[1, 3, 4]] = upper[[1, 3, 4]] = 0.0
+    lower, upper = _bounds(params, model)
     prog.AddBoundingBoxConstraint(lower * scale, upper * scale, y)
     result = Solve(prog)
     if not result.is_success():  # pragma: no cover - a convex QP with a box always solves
         raise RuntimeError(f"racket fit: {result.get_solver_id().name()} failed")
     theta = np.clip(result.GetSolution(y) / scale, lower, upper)
     return dataclasses.replace(
-        params.racket,
-        impulse_coefficient=float(theta[0]),
-        impulse_slip_slope=float(theta[1]),
-        restitution=float(theta[2]),
-        restitution_speed_slope=float(theta[3]),
-        normal_spin_damping=float(theta[4]),
+        params.racket, **{c: float(v) for c, v in zip(COEFFICIENTS, theta, strict=True)}
     )
+
+
+def racket_fit_warnings(
+    bounces: Bounces,
+    racket: RacketParams,
+    params: Params | None = None,
+    model: RacketModel = RacketModel.MEASURED,
+) -> list[checks.FitWarning]:
+    """Why the fitted ``racket`` is not to be trusted, if it is not: the data cannot
+    determine some coefficients (rank-deficient design), a coefficient sits at its bound,
+    or the map misses the bounces by more than MAX_RACKET_VELOCITY_RMSE m/s or
+    MAX_RACKET_SPIN_RMSE rad/s (docs on the thresholds: :mod:`drake_tt.calibration.checks`)."""
+    params = params or Params()
+    A, _ = _design(bounces, params)
+    lower, upper = _bounds(params, model)
+    free = np.flatnonzero(upper > lower)
+    out = checks.undetermined(A[:, free], [COEFFICIENTS[i] for i in free])
+    theta = np.array([getattr(racket, c) for c in COEFFICIENTS])
+    out += checks.at_bounds(theta, lower, upper, COEFFICIENTS)
+    e = racket_errors(bounces, dataclasses.replace(params, racket=racket))
+    if not e.velocity <= checks.MAX_RACKET_VELOCITY_RMSE:
+        out.append(
+            checks.FitWarning(
+                checks.Problem.RESIDUAL,
+                f"the map misses the bounces by an (x, z) velocity RMSE of {e.velocity:.3g} "
+                f"m/s, above {checks.MAX_RACKET_VELOCITY_RMSE:g} m/s: the data are not "
+                "bounces this map describes",
+            )
+        )
+    spins = {"x": e.spin_x, "y": e.spin_y, "z": e.spin_z}
+    worst = max(spins, key=lambda k: spins[k])
+    if not spins[worst] <= checks.MAX_RACKET_SPIN_RMSE:
+        out.append(
+            checks.FitWarning(
+                checks.Problem.RESIDUAL,
+                f"the map misses the outgoing spin by an RMSE of {spins[worst]:.3g} rad/s "
+                f"(component {worst}), above {checks.MAX_RACKET_SPIN_RMSE:g} rad/s",
+            )
+        )
+    return out
 
 
 @dataclass(frozen=True)
