@@ -129,6 +129,9 @@ class PlannerOptions:
     max_face_angle: float = math.radians(70.0)  # |elevation|, |azimuth| bounds, rad
     min_approach_speed: float = 0.5  # m/s the ball must close on the face at the hit
     net_clearance: float = 0.005  # m above net height + ball radius
+    # m between the blade (its face disc) and the table top wherever the blade is over
+    # the table; also covers the 8 mm of blade behind the face (models/racket.urdf).
+    table_clearance: float = 0.01
     line_margin: float = 0.02  # m inside the opponent's lines
     goal_tolerance: float = 0.02  # m: within this the plan counts as "solved"
     time_tolerance: float = 0.01  # s

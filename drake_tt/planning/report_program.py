@@ -13,7 +13,8 @@ face angles and velocity at the hit. Constraints, all named:
 - ``table_reset`` / ``racket_reset``: the first knot of the next phase is the reset map of
   the last one — AutoDiffXd straight through :mod:`drake_tt.core.physics`;
 - the legal-return and playability constraints of :class:`ShootingProgram` (net clearance,
-  opponent's half, face approach, workspace, racket speed, return above the table).
+  opponent's half, face approach, workspace, racket speed, return above the table, the
+  blade clear of the table top).
 
 Costs are the same named terms as the shooting formulation.
 """
@@ -27,6 +28,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import MathematicalProgram
 
 from drake_tt.core import flight, physics
+from drake_tt.core.blade import blade_may_reach_table, blade_table_clearance
 from drake_tt.core.params import Params
 from drake_tt.planning.ball_types import (
     AZIMUTH,
@@ -52,13 +54,31 @@ from drake_tt.sim.incoming import IncomingBall
 PHASES = ("incoming", "approach", "return", "descent")
 
 
-def _defect_constraint(prog, states, step, params, name):
-    """RK4 defects s[k+1] − Φ(s[k], h) = 0 of one phase as one vectorised constraint."""
+class _EvaluationCounter:
+    """Counts the distinct points a constraint is evaluated at (a solver may ask for
+    the values and the Jacobian at one point in separate calls)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._last = b""
+
+    def saw(self, z: np.ndarray) -> None:
+        key = z.tobytes()
+        if key != self._last:
+            self.count += 1
+            self._last = key
+
+
+def _defect_constraint(prog, states, step, params, name, counter=None):
+    """RK4 defects s[k+1] − Φ(s[k], h) = 0 of one phase as one vectorised constraint;
+    ``counter`` (an :class:`_EvaluationCounter`) sees every point it is evaluated at."""
     n = states.shape[0] - 1
     variables = np.concatenate([states.flatten(), [step]])
     size = variables.size
 
     def values_and_jacobian(z):
+        if counter is not None:
+            counter.saw(z)
         return flight.rk4_defects(z[:-1].reshape(n + 1, 9), z[-1], params)
 
     def evaluate(z):
@@ -117,8 +137,12 @@ class ReportProgram:
         prog.AddBoundingBoxConstraint(
             -o.max_racket_speed, o.max_racket_speed, self.v_r
         ).evaluator().set_description("racket_velocity")
+        # The solver's evaluations: the points the first phase's dynamics are evaluated at
+        # (every evaluation of the program evaluates every constraint).
+        self.counter = _EvaluationCounter()
         for i, phase in enumerate(PHASES):
-            _defect_constraint(prog, K[phase], self.steps[i], params, f"{phase}_dynamics")
+            counter = self.counter if i == 0 else None
+            _defect_constraint(prog, K[phase], self.steps[i], params, f"{phase}_dynamics", counter)
         # Table guard on our half.
         bounce = K["incoming"][N]
         prog.AddBoundingBoxConstraint(
@@ -184,6 +208,23 @@ class ReportProgram:
             self.v_r,
             description="racket_speed",
         )
+        blade = params.racket.radius
+        lower, upper = (w.x[0], w.y[0], w.z[0]), (w.x[1], w.y[1], w.z[1])
+        if blade_may_reach_table(lower, upper, blade, geometry, o.table_clearance):
+
+            def blade_above_table(z):
+                n = face_normal(z[3], z[4])
+                centre = z[0:3] - r * n
+                value = blade_table_clearance(centre, n, blade, geometry, o.table_clearance)
+                return np.array([value])
+
+            prog.AddConstraint(
+                blade_above_table,
+                [0.0],
+                [np.inf],
+                np.concatenate([hit[0:3], self.angles]),
+                description="blade_above_table",
+            )
         net = K["return"][N]
         prog.AddBoundingBoxConstraint(0.0, 0.0, net[0]).evaluator().set_description("net_plane")
         reach = 0.5 * geometry.net_thickness + r
@@ -352,7 +393,7 @@ def solve_report_program(
         knots["descent"][N],
         float(N * (steps[2] + steps[3])),
         violated,
-        0,
+        program.counter.count,
         solver_status(options, result),
         solution,
     )

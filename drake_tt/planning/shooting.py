@@ -12,6 +12,7 @@ from pydrake.math import RollPitchYaw_, RotationMatrix_
 from pydrake.solvers import MathematicalProgram
 
 from drake_tt.core import flight, physics
+from drake_tt.core.blade import blade_may_reach_table, blade_table_clearance
 from drake_tt.core.params import MAX_RACKET_ALPHA, Params
 from drake_tt.planning import shooting_kernels as kernels
 from drake_tt.planning.ball_types import (
@@ -361,6 +362,44 @@ class ShootingProgram:
 
             self._add("hit_reachable", reachable, o.reach_margin, np.inf)
         self._add_to_program()
+        # Constraints outside the compiled kernel, each its own Drake constraint.
+        self.other_constraints = []
+        lower, upper = (w.x[0], w.y[0], w.z[0]), (w.x[1], w.y[1], w.z[1])
+        blade = params.racket.radius
+        if blade_may_reach_table(lower, upper, blade, geometry, o.table_clearance):
+            self._add_other("blade_above_table", self._blade_row, 0.0, np.inf)
+
+    def _add_other(self, name: str, fn, lower, upper) -> None:
+        """A named constraint fn(z, rollout) -> (value, jacobian) of its own, on the
+        rollout (not the compiled evaluation)."""
+        lower, upper = np.atleast_1d(lower).astype(float), np.atleast_1d(upper).astype(float)
+        self.other_constraints.append((name, fn, lower, upper))
+
+        def evaluate(z):
+            if z.dtype == object:
+                value = ExtractValue(z)[:, 0]
+                v, jac = fn(value, self.rollout(value))
+                return InitializeAutoDiff(v, jac @ ExtractGradient(z))[:, 0]
+            return fn(z, self.rollout(z))[0]
+
+        self.prog.AddConstraint(evaluate, lower, upper, self.z, description=name)
+
+    def _blade_row(self, z: np.ndarray, roll: _Rollout):
+        """The blade's clearance of the table top beyond ``table_clearance`` (core.blade)
+        at the hit, with its Jacobian w.r.t. z: the face centre is the ball's centre less
+        r along the normal."""
+        ad = InitializeAutoDiff(np.concatenate([roll.hit[0:3], z[ELEVATION:VR0]]))[:, 0]
+        n = face_normal(ad[3], ad[4])
+        centre = ad[0:3] - self.params.ball.radius * n
+        params = self.params
+        clearance = blade_table_clearance(
+            centre, n, params.racket.radius, params.geometry, self.options.table_clearance
+        )
+        grad = clearance.derivatives()
+        jac = grad[0:3] @ roll.J_hit[0:3]
+        jac[ELEVATION] += grad[3]
+        jac[AZIMUTH] += grad[4]
+        return np.array([clearance.value()]), jac[None, :]
 
     def _costs(self) -> None:
         # The default cost is compiled with the constraints; the report's x_r^T x_r
@@ -445,7 +484,7 @@ class ShootingProgram:
         out = []
         tol = self.options.constraint_tolerance
         roll = self.rollout(z)
-        for name, fn, lower, upper in self.named_constraints:
+        for name, fn, lower, upper in self.named_constraints + self.other_constraints:
             value = fn(z, roll)[0]
             excess = np.maximum(lower - value, 0.0) + np.maximum(value - upper, 0.0)
             if excess.size and np.max(excess) > tol * max(1.0, np.max(np.abs(value))):

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_tt.core import physics
+from drake_tt.core.blade import blade_table_depth
 from drake_tt.core.geometry import is_over_table
 from drake_tt.core.params import Params
 from drake_tt.planning.ball_program import BallPlan, RacketHit, face_normal, net_side_heights
@@ -82,6 +83,9 @@ def check_plan(plan: BallPlan, params: Params, tolerance: float = 1e-6) -> list[
         )
     if np.linalg.norm(hit.racket_velocity) > o.max_racket_speed + tolerance:
         problems.append("hit: racket faster than the arm can move it")
+    blade_problem = blade_in_table(hit, params, tolerance)
+    if blade_problem:
+        problems.append(f"hit: {blade_problem}")
     _, ret = phases["return"]
     v, w = physics.racket_bounce(ball[3:6], ball[6:9], hit.rotation, hit.racket_velocity, params)
     close(ret[0], np.concatenate([ball[0:3], v, w]), "return knot 0: racket reset map")
@@ -181,6 +185,17 @@ def landing_after_hit(
     return hit, first, ReturnVerdict(ReturnOutcome.LEGAL, LEGAL_RETURN)
 
 
+def blade_in_table(hit: RacketHit, params: Params, tolerance: float = 1e-6) -> str:
+    """Why the blade at the hit is inside the table top ("" when it is clear), by the
+    exact depth of its disc (:func:`drake_tt.core.blade.blade_table_depth`)."""
+    depth = blade_table_depth(
+        hit.racket_position, hit.racket_normal, params.racket.radius, params.geometry
+    )
+    if depth <= tolerance:
+        return ""
+    return f"the blade reaches {depth * 1e3:.1f} mm into the table top"
+
+
 def free_racket(hit: RacketHit) -> RacketState:
     """A racket moving at the planned velocity that passes through the planned pose at
     the planned hit time (for :class:`ConstantVelocityRacket`, which starts at t = 0)."""
@@ -193,7 +208,9 @@ def free_racket(hit: RacketHit) -> RacketState:
 
 def verify_ball_plan(plan: BallPlan, params: Params) -> BallVerification:
     """Simulates the request's ball with a racket that moves at the planned velocity
-    through the planned pose at the planned hit time."""
+    through the planned pose at the planned hit time. A return is not legal when the
+    blade at the hit is inside the table top (the simulator lets the racket pass
+    through the table)."""
     started = time.perf_counter()
     hit = plan.hit
     racket = free_racket(hit)
@@ -201,6 +218,9 @@ def verify_ball_plan(plan: BallPlan, params: Params) -> BallVerification:
     run = simulate_ball(plan.request.initial_state, params, duration, racket=racket)
     event, landing, verdict = landing_after_hit(run, params)
     legal, reason = verdict.legal, verdict.reason
+    blade_problem = blade_in_table(hit, params)
+    if blade_problem:
+        legal, reason = False, f"{blade_problem} at the hit"
     wall = time.perf_counter() - started
     if landing is None or event is None:
         return BallVerification(False, reason, None, None, None, event, run, wall)

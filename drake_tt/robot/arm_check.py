@@ -2,9 +2,10 @@
 
 The limits are read from the URDF file itself (not from the plant the program used), the
 racket's pose and velocity at the hit come from forward kinematics of a freshly parsed
-plant, the torques from its inverse dynamics, and the motion is sampled densely. Every
-problem is one sentence a user can act on: which joint, which limit, by how much; or how
-far from the planned hit the racket is.
+plant, the torques from its inverse dynamics, and the motion is sampled densely; so is
+the blade's depth in the table top along the motion. Every problem is one sentence a user
+can act on: which joint, which limit, by how much; how far from the planned hit the racket
+is; when and how deep the blade enters the table.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
+from drake_tt.core.blade import blade_table_depth
+from drake_tt.core.params import Params
 from drake_tt.robot.cell import RobotCell
 
 _DRAKE_NS = "{http://drake.mit.edu}"
@@ -74,6 +77,7 @@ class ArmCheck:
 
     within_limits: bool  # every joint limit holds along the whole motion
     hit_ok: bool  # the racket meets the planned hit within the tolerances
+    clear_of_table: bool = True  # the blade stays out of the table top along the motion
     problems: list[str] = field(default_factory=list)  # one sentence each
     at_limits: list[str] = field(default_factory=list)  # limits used to >= 99.5 %
     hit_errors: dict = field(default_factory=dict)  # position_m, normal_rad, velocity_m_s
@@ -85,7 +89,7 @@ class ArmCheck:
 
     @property
     def ok(self) -> bool:
-        return self.within_limits and self.hit_ok
+        return self.within_limits and self.hit_ok and self.clear_of_table
 
 
 @dataclass(frozen=True)
@@ -115,11 +119,15 @@ def check_stroke(
     program_kinematics,
     tolerances: HitTolerances,
     samples: int = 400,
+    params: Params | None = None,
 ) -> ArmCheck:
     """Checks the joint trajectory ``trajectory`` (a Drake trajectory of q(t)) against the
     limits in the cell's arm URDF file and the planned racket state ``hit`` (a
     ``RacketHit``), by forward kinematics of a freshly parsed plant of the cell of
-    ``program_kinematics`` (the kinematics the program used; only its cell is taken)."""
+    ``program_kinematics`` (the kinematics the program used; only its cell is taken).
+    The blade (``params.racket.radius``; default parameters when None) must stay out of
+    the table top (``params.geometry``) at every sample and at the hit."""
+    params = params or Params()
     cell = program_kinematics.cell
     kinematics = _fresh_kinematics(cell)
     limits = [j for model in cell.robot_models() for j in urdf_joint_limits(cell.model_path(model))]
@@ -189,6 +197,7 @@ def check_stroke(
         "velocity_m_s": float(np.linalg.norm(v_racket - hit.racket_velocity)),
     }
     check.hit_errors = errors
+    _check_blade(check, kinematics, np.append(times, hit.time), np.vstack([q, q_hit]), params)
     at = f"at the hit (t = {hit.time:.3f} s)"
     if errors["position_m"] > tolerances.position_m:
         check.problems.append(
@@ -209,6 +218,24 @@ def check_stroke(
         )
         check.hit_ok = False
     return check
+
+
+def _check_blade(check: ArmCheck, kinematics, times, q, params: Params) -> None:
+    """The blade's deepest point in the table top over the samples (q, N x joints), by
+    forward kinematics."""
+    radius, geometry = params.racket.radius, params.geometry
+    deepest, when = 0.0, 0.0
+    for t, qi in zip(times, q, strict=True):
+        X = kinematics.racket_pose(qi)
+        depth = blade_table_depth(X.translation(), X.rotation().col(2), radius, geometry)
+        if depth > deepest:
+            deepest, when = depth, float(t)
+    if deepest > 1e-6:
+        check.problems.append(
+            f"the blade goes {deepest * 1e3:.1f} mm into the table top (deepest at "
+            f"t = {when:.3f} s)"
+        )
+        check.clear_of_table = False
 
 
 def inverse_dynamics(kinematics, q, qd, qdd) -> np.ndarray:
