@@ -84,6 +84,44 @@ def test_the_map_agrees_with_the_arm_programs_inverse_kinematics():
     assert agree / total >= 0.95, disagreements
 
 
+# Hits the ball program may propose: at least its reach margin inside the map.
+SAFE_MARGIN_M = PlannerOptions().reach_margin
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="hit_configuration's seven IK starts miss hits the map rightly calls reachable "
+    "(about 1 in 300); more restarts in drake_tt/planning/arm_program.py fix it",
+)
+@pytest.mark.parametrize(
+    "cell, half_width, count, seed",
+    [(FIXED, 0.75, 1000, 1), (RAIL, 1.7, 400, 5)],
+    ids=["kr6", "kr6_rail"],
+)
+def test_every_hit_the_map_calls_safe_is_reached_by_the_arm_program(cell, half_width, count, seed):
+    """The unsafe direction — the map says reachable with the planner's margin, the arm
+    program's IK finds no configuration — never happens on random hits in and around the
+    hitting volume (the normals a return uses)."""
+    assert SAFE_MARGIN_M >= 0.02
+    reach, kinematics = cell_reach(cell), ArmKinematics(cell)
+    rng = np.random.default_rng(seed)
+    safe, unsafe = 0, []
+    for _ in range(count):
+        p = np.array(
+            [rng.uniform(-1.95, -1.35), rng.uniform(-half_width, half_width), rng.uniform(0, 0.5)]
+        )
+        e, a = math.radians(rng.uniform(-30, 60)), math.radians(rng.uniform(-60, 60))
+        margin = reach.margin(p, e, a)[0]
+        if margin < SAFE_MARGIN_M:
+            continue
+        safe += 1
+        if hit_configuration(kinematics, _hit(p, e, a)) is None:
+            unsafe.append((p.round(3).tolist(), round(math.degrees(e), 1),
+                           round(math.degrees(a), 1), round(margin, 3)))  # fmt: skip
+    assert safe > 0.8 * count  # most of these hits are inside, so the check has teeth
+    assert unsafe == [], f"{len(unsafe)} of {safe} safe hits not reached: {unsafe}"
+
+
 def test_a_rail_margin_is_the_fixed_arms_at_the_best_carriage_position():
     fixed, rail = cell_reach(FIXED), cell_reach(RAIL)
     assert fixed.samples == 1 and rail.samples == 11 and rail.travel == (-1.0, 1.0)
