@@ -242,6 +242,27 @@ def test_report_formulation_agrees_with_the_shooting_formulation(
     assert verification.legal and verification.error_m < 0.01
 
 
+@pytest.mark.parametrize("solver", ["snopt", "ipopt"])
+def test_report_formulation_counts_its_evaluations(params, solver, monkeypatch):
+    """The report formulation's ``evaluations`` are the solver's: a visualization
+    callback (Drake calls it once per evaluation) counts the same."""
+    from drake_tt.planning import report_program
+
+    calls = []
+    build = report_program.ReportProgram.__init__
+
+    def with_callback(self, *args, **kwargs):
+        build(self, *args, **kwargs)
+        self.prog.AddVisualizationCallback(calls.append, self.prog.decision_variables())
+
+    monkeypatch.setattr(report_program.ReportProgram, "__init__", with_callback)
+    plan = plan_ball(TOPSPIN.request(), params, PlannerOptions(formulation="report", solver=solver))
+    assert plan.status == SOLVED, plan.message
+    assert plan.evaluations > 0
+    # SNOPT: the same count; IPOPT evaluates the constraints once more than the callback.
+    assert 0 <= plan.evaluations - len(calls) <= (0 if solver == "snopt" else 1), len(calls)
+
+
 def test_a_ball_past_its_bounce_is_planned_from_where_it_is(params):
     """Re-planning late in the ball's flight: from a state 0.1 s after the bounce the plan
     meets the same hit as from the start (same physics), re-checks and re-simulates."""

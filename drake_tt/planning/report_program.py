@@ -55,18 +55,12 @@ PHASES = ("incoming", "approach", "return", "descent")
 
 
 class _EvaluationCounter:
-    """Counts the distinct points a constraint is evaluated at (a solver may ask for
-    the values and the Jacobian at one point in separate calls)."""
+    """Counts a constraint's evaluations with derivatives: the solvers' (SNOPT and
+    IPOPT evaluate every constraint once, with its gradient, at each point they try;
+    checks of a solution evaluate it without)."""
 
     def __init__(self) -> None:
         self.count = 0
-        self._last = b""
-
-    def saw(self, z: np.ndarray) -> None:
-        key = z.tobytes()
-        if key != self._last:
-            self.count += 1
-            self._last = key
 
 
 def _defect_constraint(prog, states, step, params, name, counter=None):
@@ -77,12 +71,12 @@ def _defect_constraint(prog, states, step, params, name, counter=None):
     size = variables.size
 
     def values_and_jacobian(z):
-        if counter is not None:
-            counter.saw(z)
         return flight.rk4_defects(z[:-1].reshape(n + 1, 9), z[-1], params)
 
     def evaluate(z):
         if z.dtype == object:
+            if counter is not None:
+                counter.count += 1
             value, J = values_and_jacobian(ExtractValue(z)[:, 0])
             return InitializeAutoDiff(value, J @ ExtractGradient(z))[:, 0]
         return values_and_jacobian(z)[0]
@@ -137,8 +131,7 @@ class ReportProgram:
         prog.AddBoundingBoxConstraint(
             -o.max_racket_speed, o.max_racket_speed, self.v_r
         ).evaluator().set_description("racket_velocity")
-        # The solver's evaluations: the points the first phase's dynamics are evaluated at
-        # (every evaluation of the program evaluates every constraint).
+        # The solvers' evaluations of the program: those of the first phase's dynamics.
         self.counter = _EvaluationCounter()
         for i, phase in enumerate(PHASES):
             counter = self.counter if i == 0 else None
