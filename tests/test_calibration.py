@@ -205,6 +205,7 @@ def test_flight_fit_residual_is_the_noise_and_spins_are_recovered():
         for t in synthetic_tracks(noise=0.001, seed=5)
     ]
     fit = fit_flight(tracks, Params())
+    assert fit.warnings == ()  # well-posed data at the noise floor: nothing to distrust
     # 1 mm per axis: the residual's RMS length is sqrt(3) mm at the noise floor.
     assert fit.rms_error == pytest.approx(np.sqrt(3) * 1e-3, rel=0.15)
     np.testing.assert_allclose(fit.spins[3], SHOTS[3][2], atol=12.0)

@@ -39,7 +39,8 @@ MAX_RACKET_SPIN_RMSE = 60.0  # rad/s
 # below this share of the largest changes the residual less than the Jacobian's own
 # rounding and finite-difference error (about 1e-8 relative): the data do not determine
 # it. Well-posed data sit far above it (the shipped racket files: 0.09–0.12; the test
-# flights: see tests/test_fit_checks.py), exactly degenerate data near 1e-16.
+# flights of tests/test_calibration.py at their fit: 0.024), exactly degenerate data near
+# 1e-16.
 RANK_TOLERANCE = 1e-6
 # A fitted value closer to a bound than this share of its allowed range sits at the bound.
 BOUND_TOLERANCE = 1e-4

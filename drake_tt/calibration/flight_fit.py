@@ -307,6 +307,9 @@ class _Layout:
             bounds=(lo, hi),
             method="trf",
             x_scale="jac",
+            # The iterative trust-region solver: the exact one takes a full SVD of the
+            # Jacobian every step, which costs more than the model's evaluations.
+            tr_solver="lsmr",
             max_nfev=max_nfev,
         )
 
