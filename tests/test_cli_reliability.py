@@ -124,21 +124,17 @@ def _process(args, **kwargs):
     )
 
 
-def test_solver_messages_never_reach_stdout():
-    """This request makes SNOPT print 'XXX Singular basis ...' from native code."""
-    args = [
-        "plan", "--no-arm",
-        "--position", "0.6900139631489978,0.6834961383936828,0.4598460432982423",
-        "--velocity=-4.810330654592091,-0.34443230891542775,0.21080340723554247",
-        "--spin", "144.76736247539299,-211.82266171102304,228.06461036714768",
-        "--target=0.10301936992445264,0.5422757656315383",
-        "--time", "1.063063718185915", "--json", "-",
-    ]  # fmt: skip
-    result = _process(args)
-    assert result.returncode in (0, 1), result.stderr
+def test_solver_messages_never_reach_stdout(tmp_path):
+    """IPOPT reads ``ipopt.opt`` in the working folder: with ``print_level 5`` there it
+    prints its iteration log from native code to file 1. Stdout must still be exactly the
+    JSON document, and the log must reach stderr (so the solver did print)."""
+    (tmp_path / "ipopt.opt").write_text("print_level 5\n")
+    result = _process([*PLAN, "--solver", "ipopt", "--json", "-"], cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
     data = strict_json(result.stdout)  # stdout is exactly one JSON document
-    assert data["status"] in {"solved", "nearest_feasible", "failed"}
-    assert "XXX" not in result.stdout
+    assert data["status"] == "solved" and data["solver"] == "ipopt"
+    assert "This is Ipopt version" in result.stderr and "iter" in result.stderr
+    assert "Ipopt" not in result.stdout
 
 
 def test_closed_pipe_ends_quietly():
@@ -161,7 +157,7 @@ def test_closed_pipe_ends_quietly():
         err = proc.stderr.read().decode()
         code = proc.wait(timeout=120)
     assert "Traceback" not in err and "BrokenPipe" not in err, err
-    assert code in (0, 1)
+    assert code == 0  # the reader had what it wanted: no failure
 
 
 def test_a_plans_racket_pasted_into_simulate_replays_the_hit():
@@ -251,6 +247,28 @@ def _simulate_args(data, folder):
     return args
 
 
+def _plausible_plan_args(data, with_arm):
+    """A ball flying at the robot and a target on the opponent's half, in the ranges the
+    planner is made for: the request reaches the ball program (and, without --no-arm, the
+    arm's program and the closed loop); it may still be unplayable."""
+
+    def vec(*ranges):
+        return ",".join(repr(data.draw(st.floats(lo, hi))) for lo, hi in ranges)
+
+    args = [
+        "plan",
+        "--position", vec((1.0, 1.4), (-0.2, 0.2), (0.25, 0.4)),
+        "--velocity", vec((-5.0, -4.0), (-0.3, 0.3), (1.2, 1.8)),
+        "--spin", vec((-100.0, 100.0), (-150.0, 150.0), (-100.0, 100.0)),
+        "--target", vec((0.3, 1.2), (-0.6, 0.6)),
+        "--time", repr(data.draw(st.floats(0.3, 0.7))),
+        "--solver", data.draw(st.sampled_from(["snopt", "ipopt"])),
+    ]  # fmt: skip
+    if with_arm:
+        return args
+    return [*args, "--no-arm"]
+
+
 def _paths(data, folder, index):
     args = []
     if data.draw(st.booleans()):
@@ -275,9 +293,14 @@ def _paths(data, folder, index):
     return args
 
 
+# How many plausible requests the sweep sends to the ball planner alone and with the arm.
+PLAUSIBLE_PLANS = {"ball": 8, "arm": 2}
+
+
 @pytest.mark.filterwarnings("error::RuntimeWarning")  # a warning is output the user sees
 def test_random_input_never_breaks_the_command(folder, capsys):
-    tried = {"simulate": 0, "plan": 0, "exit": {0: 0, 1: 0, 2: 0}}
+    tried = {"simulate": 0, "plan": 0, "skipped": 0, "exit": {0: 0, 1: 0, 2: 0}}
+    planned = {"ball": {0: 0, 1: 0, 2: 0}, "arm": {0: 0, 1: 0, 2: 0}}
     slowest = [0.0]
 
     @settings(
@@ -289,7 +312,18 @@ def test_random_input_never_breaks_the_command(folder, capsys):
     @given(data=st.data())
     def check(data):
         index = sum(tried["exit"].values())
-        if data.draw(st.integers(0, 3)) == 0:
+        kind = data.draw(st.integers(0, 5))
+        if kind == 0:
+            with_arm = data.draw(st.integers(0, 3)) == 0
+            args = _plausible_plan_args(data, with_arm)
+            # Plans that run (seconds with the arm's program and the closed loop, less
+            # without) are kept to a few, so that the sweep stays near a minute. (The
+            # draws do not depend on it: Hypothesis replays them.)
+            where = "arm" if with_arm else "ball"
+            if planned[where][0] + planned[where][1] >= PLAUSIBLE_PLANS[where]:
+                tried["skipped"] += 1
+                return
+        elif kind == 1:
             args = [
                 "plan",
                 "--no-arm",
@@ -320,6 +354,8 @@ def test_random_input_never_breaks_the_command(folder, capsys):
                 print(err.strip()[:100], file=sys.__stderr__)
         tried["exit"][code] += 1
         tried[args[0]] += 1
+        if args[0] == "plan" and "--solver" in args:
+            planned["ball" if "--no-arm" in args else "arm"][code] += 1
         for name in os.listdir(folder):
             if name.startswith("o") and name.endswith(".json"):
                 strict_json((folder / name).read_text())
@@ -330,8 +366,14 @@ def test_random_input_never_breaks_the_command(folder, capsys):
     with capsys.disabled():
         print(
             f"\n[cli property test] {total} cases: {tried['simulate']} simulate, "
-            f"{tried['plan']} plan; exit 0/1/2: {tried['exit'][0]}/{tried['exit'][1]}/"
-            f"{tried['exit'][2]}; slowest {slowest[0]:.2f} s"
+            f"{tried['plan']} plan ({tried['skipped']} more not run); exit 0/1/2: "
+            f"{tried['exit'][0]}/{tried['exit'][1]}/"
+            f"{tried['exit'][2]}; slowest {slowest[0]:.2f} s; plausible plans exit 0/1/2: "
+            f"ball {'/'.join(str(n) for n in planned['ball'].values())}, "
+            f"with the arm {'/'.join(str(n) for n in planned['arm'].values())}"
         )
-    assert total >= 150
+    assert total + tried["skipped"] >= 150
     assert tried["exit"][0] > 0 and tried["exit"][2] > 0
+    # The sweep reaches the planner and the arm: plans that ran to an answer, not refusals.
+    for where in ("ball", "arm"):
+        assert planned[where][0] + planned[where][1] > 0, planned

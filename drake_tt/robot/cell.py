@@ -12,7 +12,9 @@ at run time.)
 
 import copy
 import dataclasses
+import logging
 import math
+import time
 import typing
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -27,6 +29,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from drake_tt.core.params import MAX_DISTANCE
 
 DEFAULT_CELL = "kr6"
+
+log = logging.getLogger(__name__)
 
 
 class CellError(ValueError):
@@ -199,6 +203,7 @@ def _load_cached(path: str, models: bool) -> RobotCell:
     from pydrake.common.yaml import yaml_load_data
 
     where = f"--cell {path}"
+    started = time.perf_counter()
     try:
         text = Path(path).read_text()
     except UnicodeDecodeError:
@@ -221,6 +226,10 @@ def _load_cached(path: str, models: bool) -> RobotCell:
     validate_cell(cell)
     if models:
         check_models(cell)
+    what = "and its models " if models else ""
+    log.debug(
+        "loaded and checked cell %s %sin %.1f ms", path, what, (time.perf_counter() - started) * 1e3
+    )
     return cell
 
 
@@ -378,18 +387,47 @@ def check_models(cell: RobotCell) -> None:
     arm = instances["arm_model"]
     if not any(plant.get_joint(i).num_positions() == 1 for i in plant.GetJointIndices(arm)):
         raise CellError(f"{where}: arm_model {cell.arm_model!r} has no joints: not an arm")
-    from drake_tt.robot.scene import ArmKinematics
-
     try:
-        kinematics = ArmKinematics(cell)
-    except CellError as err:
-        raise CellError(f"{where}: {str(err).split(': ', 1)[-1]}") from None
+        weld_models(plant, cell, instances)
+        plant.Finalize()
     except Exception as err:  # a model Drake cannot weld or finalise
         raise CellError(f"{where}: its models do not make one robot: {_first_line(err)}") from None
-    lower, upper = kinematics.position_lower, kinematics.position_upper
-    for i, (q, lo, hi) in enumerate(zip(cell.home_q, lower, upper, strict=True)):
+    robot = [instances[k] for k in ("rail_model", "arm_model") if k in instances]
+    joints = [plant.get_joint(i) for instance in robot for i in plant.GetJointIndices(instance)]
+    joints = sorted((j for j in joints if j.num_positions() == 1), key=lambda j: j.position_start())
+    if len(joints) != plant.num_positions():
+        raise CellError(f"{where}: only the rail's and the arm's joints may move, one axis each")
+    names = [j.name() for j in joints]
+    if len(cell.home_q) != len(joints):
+        raise CellError(
+            f"{where}: home_q has {len(cell.home_q)} angles for {len(joints)} joints "
+            f"({', '.join(names)})"
+        )
+    for i, (q, joint) in enumerate(zip(cell.home_q, joints, strict=True)):
+        lo, hi = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
         if not lo <= q <= hi:
             raise CellError(
-                f"{where}: home_q[{i}] = {q:g} is outside {kinematics.joint_names[i]}'s "
-                f"limits [{lo:.4g}, {hi:.4g}]"
+                f"{where}: home_q[{i}] = {q:g} is outside {joint.name()}'s limits "
+                f"[{lo:.4g}, {hi:.4g}]"
             )
+
+
+def weld_models(plant, cell: RobotCell, instances: dict) -> None:
+    """Welds a cell's parsed models into one robot: the arm's base (or the rail) to W at
+    the base pose, the arm's base to the rail's carriage, the racket's handle to the
+    flange, the table to W. ``instances`` maps the model fields (``"arm_model"``, ...) to
+    their model instances."""
+    world = plant.world_frame()
+    arm, racket = instances["arm_model"], instances["racket_model"]
+    base = plant.GetFrameByName(cell.base_frame, arm)
+    if cell.has_rail:
+        rail = instances["rail_model"]
+        plant.WeldFrames(world, plant.GetFrameByName(cell.rail_frame, rail), cell.base_pose())
+        plant.WeldFrames(plant.GetFrameByName(cell.carriage_frame, rail), base)
+    else:
+        plant.WeldFrames(world, base, cell.base_pose())
+    plant.WeldFrames(
+        plant.GetFrameByName(cell.flange_frame, arm),
+        plant.GetFrameByName(cell.racket_handle_frame, racket),
+    )
+    plant.WeldFrames(world, plant.GetFrameByName("table", instances["table_model"]))
