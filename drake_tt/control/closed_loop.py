@@ -6,6 +6,11 @@ q(t), q̇(t) with the planned q̈(t) as feed-forward; its torques saturated at t
 effort limits; a :class:`RacketStateFromPlant` adapter that turns the plant's state into
 the racket's actual pose and velocity; the ball ``LeafSystem`` reading it. The landing
 reported by :func:`run_closed_loop` comes from this run.
+
+With a :class:`LiveView` the diagram also draws itself on a Meshcat as it runs, the way
+Drake's examples do: a ``MeshcatVisualizer`` on the plant's scene graph (arm, racket,
+table) and a :class:`BallPosePublisher` for the ball, which is not in the scene graph.
+Both write into the Meshcat's recording, which then replays the run.
 """
 
 from __future__ import annotations
@@ -14,6 +19,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
@@ -73,6 +81,67 @@ class RacketStateFromPlant(LeafSystem):
         )
 
 
+@dataclass(frozen=True)
+class LiveView:
+    """How the closed loop draws itself on ``meshcat``: a frame every ``publish_period``
+    seconds of simulated time (the recording's frame rate is its inverse), the scene
+    graph's geometry under ``prefix`` and the ball's pose at ``ball_path`` (the caller
+    draws the ball's shapes under that path). With ``live`` every frame is also sent to
+    the browsers as it is made; without, it is only recorded."""
+
+    meshcat: Meshcat
+    publish_period: float = 1.0 / 500.0
+    prefix: str = "scene"
+    ball_path: str = "ball"
+    live: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.publish_period > 0.0:
+            raise ValueError(f"publish_period must be > 0 s, got {self.publish_period}")
+
+
+def _rotation(spin: np.ndarray, duration: float) -> np.ndarray:
+    """The turn by ``spin`` (rad/s, in W) over ``duration`` s."""
+    angle_vector = np.asarray(spin, dtype=float) * duration
+    angle = float(np.linalg.norm(angle_vector))
+    if angle < 1e-12:
+        return np.eye(3)
+    return RotationMatrix(AngleAxis(angle, angle_vector / angle)).matrix()
+
+
+class BallPosePublisher(LeafSystem):
+    """Input ``ball_state`` (9: position, velocity, spin); draws the ball's pose at
+    ``view.ball_path`` on ``view.meshcat`` every ``view.publish_period`` (and at
+    initialisation), at the context's time in the Meshcat's recording when one is on.
+
+    Its discrete state is the ball's orientation R_WB (9, row-major), turned by the spin
+    over each period (the spin is constant in flight), so that the spin shows."""
+
+    def __init__(self, view: LiveView):
+        super().__init__()
+        self._view = view
+        self._input = self.DeclareVectorInputPort("ball_state", 9)
+        self._orientation = self.DeclareDiscreteState(np.eye(3).ravel())
+        period = view.publish_period
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._turn)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        self.DeclareInitializationPublishEvent(self._publish)
+
+    def _turn(self, context, discrete_state):
+        spin = self._input.Eval(context)[6:9]
+        R = context.get_discrete_state(self._orientation).get_value().reshape(3, 3)
+        turned = _rotation(spin, self._view.publish_period) @ R
+        discrete_state.get_mutable_vector(self._orientation).SetFromVector(turned.ravel())
+
+    def _publish(self, context):
+        x = self._input.Eval(context)
+        R = context.get_discrete_state(self._orientation).get_value().reshape(3, 3)
+        # Re-orthonormalise: the product of many rotations drifts by round-off.
+        u, _, vt = np.linalg.svd(R)
+        X_WB = RigidTransform(RotationMatrix(u @ vt), np.asarray(x[0:3], dtype=float))
+        self._view.meshcat.SetTransform(self._view.ball_path, X_WB, context.get_time())
+
+
 @dataclass
 class ClosedLoopResult:
     """What happened in the closed-loop simulation."""
@@ -118,6 +187,27 @@ class ClosedLoopDiagram:
     ball_log: object
     arm_log: object
     torque_log: object
+    view: LiveView | None = None
+    visualizer: MeshcatVisualizer | None = None
+    ball_view: BallPosePublisher | None = None
+
+
+def add_live_view(builder: DiagramBuilder, scene: Scene, ball, view: LiveView):
+    """Adds Drake's ``MeshcatVisualizer`` on ``scene``'s scene graph (illustration
+    geometry, under ``view.prefix``) and a :class:`BallPosePublisher` reading ``ball``'s
+    state, both publishing every ``view.publish_period``. Returns (visualizer, publisher)."""
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder,
+        scene.scene_graph,
+        view.meshcat,
+        MeshcatVisualizerParams(
+            publish_period=view.publish_period, role=Role.kIllustration, prefix=view.prefix
+        ),
+    )
+    publisher = builder.AddSystem(BallPosePublisher(view))
+    publisher.set_name("ball_view")
+    builder.Connect(ball.get_output_port(), publisher.get_input_port())
+    return visualizer, publisher
 
 
 def add_arm_controller(builder: DiagramBuilder, scene: Scene, kinematics: ArmKinematics):
@@ -168,12 +258,14 @@ def build_closed_loop(
     params: Params,
     cell: RobotCell | None = None,
     sample_rate: float = 1000.0,
+    view: LiveView | None = None,
 ) -> ClosedLoopDiagram:
     """Builds (does not run) the closed loop: the cell's continuous MultibodyPlant arm
     tracking ``arm_trajectory`` (q(t)) with an inverse-dynamics controller (its own copy of
     the arm model, the cell's gains, the planned acceleration fed forward, torques
     saturated at the actuators' limits), and the ball system reading the racket's actual
-    pose and velocity from the plant."""
+    pose and velocity from the plant. With ``view`` the diagram draws itself on its
+    Meshcat (:func:`add_live_view`)."""
     builder = DiagramBuilder()
     scene = add_scene(builder, time_step=0.0, cell=cell)
     plant = scene.plant
@@ -199,6 +291,9 @@ def build_closed_loop(
     torque_log = LogVectorOutput(
         controller.get_output_port_control(), builder, publish_period=period
     )
+    visualizer = ball_view = None
+    if view is not None:
+        visualizer, ball_view = add_live_view(builder, scene, ball, view)
     return ClosedLoopDiagram(
         diagram=builder.Build(),
         scene=scene,
@@ -210,6 +305,9 @@ def build_closed_loop(
         ball_log=ball_log,
         arm_log=arm_log,
         torque_log=torque_log,
+        view=view,
+        visualizer=visualizer,
+        ball_view=ball_view,
     )
 
 
@@ -232,11 +330,14 @@ def simulate_closed_loop(
     v0: np.ndarray | None = None,
     racket_speed: float | None = None,
     start_time: float = 0.0,
+    realtime_rate: float = 0.0,
 ) -> ClosedLoopRun:
     """Runs ``loop`` from the ball's state and the arm's at ``start_time`` (default: the
     reference's there, at rest) until ``end_time`` or the ball's run ends. ``racket_speed``
     bounds the blade's speed for the integrator's step (default: the cell's largest racket
-    speed)."""
+    speed). ``realtime_rate`` paces the simulator (1: as fast as real time at most, for a
+    live view; 0: as fast as it can). A loop built with a :class:`LiveView` replaces its
+    Meshcat's recording with this run's and publishes it."""
     started = time.perf_counter()
     kinematics = loop.kinematics
     n = kinematics.num_joints
@@ -254,8 +355,15 @@ def simulate_closed_loop(
     simulator.get_mutable_integrator().set_maximum_step_size(
         resolving_max_step(ball_state, loop.ball.params, speed)
     )
+    simulator.set_target_realtime_rate(realtime_rate)
+    if loop.visualizer is not None:
+        loop.visualizer.DeleteRecording()
+        loop.visualizer.StartRecording(set_transforms_while_recording=loop.view.live)
     simulator.Initialize()
     status = simulator.AdvanceTo(end_time)
+    if loop.visualizer is not None:
+        loop.visualizer.StopRecording()
+        loop.visualizer.PublishRecording()
     wall = time.perf_counter() - started
     run = collect_ball_run(simulator, loop.ball, loop.ball_log, status, wall)
     arm = loop.arm_log.FindLog(context)
@@ -310,15 +418,24 @@ def run_closed_loop(
     extra_time: float = 0.25,
     sample_rate: float = 1000.0,
     cell: RobotCell | None = None,
+    view: LiveView | None = None,
+    realtime_rate: float = 0.0,
 ) -> ClosedLoopResult:
     """Builds, runs and judges the closed loop of one planned rally: the request's ball
     and the arm tracking ``arm_plan`` until the return has landed (``extra_time`` after
-    the planned landing) or the ball's run ends."""
+    the planned landing) or the ball's run ends. With ``view`` the run is drawn on its
+    Meshcat and recorded there; ``realtime_rate`` as in :func:`simulate_closed_loop`."""
     started = time.perf_counter()
-    loop = build_closed_loop(arm_plan.trajectory, params, cell, sample_rate)
+    loop = build_closed_loop(arm_plan.trajectory, params, cell, sample_rate, view)
     end = ball_plan.hit.time + ball_plan.landing_time_after_hit + extra_time
     speed = _peak_blade_speed(arm_plan, loop.kinematics, params)
-    run = simulate_closed_loop(loop, ball_plan.request.initial_state, end, racket_speed=speed)
+    run = simulate_closed_loop(
+        loop,
+        ball_plan.request.initial_state,
+        end,
+        racket_speed=speed,
+        realtime_rate=realtime_rate,
+    )
     result = judge_closed_loop(loop, run, ball_plan, params)
     result.wall_time_s = time.perf_counter() - started
     return result
