@@ -33,11 +33,11 @@ MODULES = (  # in build order: a module's callees first
     "drake_tt.robot.reach",
     "drake_tt.planning.shooting_kernels",
 )
-# Seconds each took to build ahead of time on a 2-core machine (for the set-up message).
+# About how long each takes to build (its CPU seconds measured with `time`, rounded up).
 EXPECTED_S = {
-    "drake_tt.core.flight_kernels": 25,
-    "drake_tt.robot.reach": 15,
-    "drake_tt.planning.shooting_kernels": 40,
+    "drake_tt.core.flight_kernels": 15,
+    "drake_tt.robot.reach": 10,
+    "drake_tt.planning.shooting_kernels": 30,
 }
 
 
