@@ -15,12 +15,10 @@ from enum import Enum
 
 import numpy as np
 
-from drake_tt.core.params import ParameterError
+# Input ranges: the same magnitudes ``drake-tt simulate`` accepts for a ball state, here
+# per component.
+from drake_tt.core.params import MAX_BALL_SPEED, MAX_DISTANCE, MAX_SPIN, ParameterError  # noqa: F401 (re-exported)
 
-# Input ranges (the same magnitudes ``drake-tt simulate`` accepts for a ball state).
-MAX_BALL_SPEED = 40.0  # m/s, per velocity component
-MAX_SPIN = 1000.0  # rad/s, per spin component (elite heavy spin is about 785 rad/s)
-MAX_DISTANCE = 100.0  # m, per coordinate, from the table's centre
 # A 10 m-high lob stays in the air 2 sqrt(2 * 10 / 9.81) = 2.9 s; no flight between two
 # contacts lasts longer, so a track spanning more is not one flight (and its forward model
 # would cost duration / 2 ms RK4 steps per evaluation).

@@ -122,6 +122,12 @@ class RacketParams:
 # would overflow the distance computations near 1e154 m): the bound of a ball's, a racket's
 # and a robot cell's positions.
 MAX_DISTANCE = 100.0  # m
+# The physical ranges the project resolves, for every input of a ball or racket state
+# (simulator, planner, calibration alike). The fastest recorded smash is ~31 m/s (about
+# 112 km/h); heavy loops reach ~150 rev/s (elite heavy spin is about 785 rad/s).
+MAX_BALL_SPEED = 40.0  # m/s
+MAX_SPIN = 1000.0  # rad/s
+MAX_RACKET_SPEED = 15.0  # m/s
 
 
 @dataclass(frozen=True)

@@ -7,16 +7,11 @@ import math
 import numpy as np
 
 from drake_tt.core.geometry import disc_distance, net_box, table_top_box
-from drake_tt.core.params import Params
+from drake_tt.core.params import MAX_BALL_SPEED, MAX_RACKET_SPEED, MAX_SPIN, Params  # noqa: F401
 from drake_tt.sim.contact import TOUCHING
 from drake_tt.sim.events import BALL_STATE_SIZE
 from drake_tt.sim.racket import RacketState
 
-# Documented physical ranges: what the simulator resolves, and what play produces.
-# The fastest recorded smash is ~31 m/s (about 112 km/h); heavy loops reach ~150 rev/s.
-MAX_BALL_SPEED = 40.0  # m/s
-MAX_SPIN = 1000.0  # rad/s
-MAX_RACKET_SPEED = 15.0  # m/s
 # A run's trajectory samples (duration x sample rate) are capped; 10^5 samples are ~20 MB
 # of JSON.
 MAX_SAMPLES = 100_000
