@@ -20,14 +20,6 @@ import time
 import warnings
 from pathlib import Path
 
-# The reach map's signatures (drake_tt.robot.reach), where that module does not list them.
-A1, A2, A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, :, ::1]"
-_GRID = f"{A1}, {A1}, {A1}, {A1}, {A4}"
-_PLACEMENT = f"{A1}, {A2}, {A1}, f8, f8, i8"
-REACH = {
-    "reach_margin": f"Tuple((f8, f8[:], f8))({_GRID}, {A1}, f8, f8, {_PLACEMENT})",
-    "reach_margins": f"f8[:]({_GRID}, {A2}, {A1}, {A1}, {_PLACEMENT})",
-}
 MODULES = (  # in build order: a module's callees first
     "drake_tt.core.flight_kernels",
     "drake_tt.robot.reach",
@@ -43,7 +35,7 @@ EXPECTED_S = {
 
 def signatures(module) -> dict[str, str]:
     """Each exported kernel's signature (numba's notation)."""
-    return getattr(module, "SIGNATURES", None) or REACH
+    return module.SIGNATURES
 
 
 def _sources(module) -> list[Path]:

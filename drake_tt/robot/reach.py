@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-import numba
 import numpy as np
 
+from drake_tt.core import compiled
 from drake_tt.robot.cell import CellError, RobotCell, load_cell
 
 REACHED_M = 1e-3  # a node is reachable when IK puts the face centre within this
@@ -84,7 +84,6 @@ def models_sha256(cell: RobotCell) -> str:
 # -- evaluation ---------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
 def _locate(g, v):
     """The cell of grid g holding v (clamped) and v's fraction across it."""
     v = min(max(v, g[0]), g[-1])
@@ -93,7 +92,6 @@ def _locate(g, v):
     return i, (v - g[i]) / step, step
 
 
-@numba.njit(cache=True)
 def _interpolate(grid_r, grid_h, grid_b, grid_e, values, x):
     """Multilinear interpolation of values at x = (r, h, β, e) and its gradient; outside
     the grid in r or h the value falls by the distance outside (so the gradient points
@@ -129,7 +127,6 @@ def _interpolate(grid_r, grid_h, grid_b, grid_e, values, x):
     return value, grad
 
 
-@numba.njit(cache=True)
 def _rotate(R, v, transpose):
     """R v or Rᵀ v for a 3×3 R (no BLAS in compiled code)."""
     out = np.zeros(3)
@@ -139,7 +136,6 @@ def _rotate(R, v, transpose):
     return out
 
 
-@numba.njit(cache=True)
 def _margin_at(grid_r, grid_h, grid_b, grid_e, values, p_B, R_WB, n_W, dn_W):
     """The margin of the face centre at p_B (in B) with the normal n_W (in W), and its
     gradient w.r.t. p_B and the normal's two angles (dn_W: ∂n_W/∂(e, a), 3×2)."""
@@ -172,7 +168,6 @@ def _margin_at(grid_r, grid_h, grid_b, grid_e, values, p_B, R_WB, n_W, dn_W):
     return value, d_p, d_angles
 
 
-@numba.njit(cache=True)
 def reach_margin(
     grid_r, grid_h, grid_b, grid_e, values, p_W, elevation, azimuth, p_WB0, R_WB, axis_W,
     travel_lo, travel_hi, samples,
@@ -221,7 +216,6 @@ def reach_margin(
     return best, best_grad, best_s
 
 
-@numba.njit(cache=True)
 def reach_margins(
     grid_r, grid_h, grid_b, grid_e, values, points, elevations, azimuths, p_WB0, R_WB,
     axis_W, travel_lo, travel_hi, samples,
@@ -234,6 +228,23 @@ def reach_margins(
             p_WB0, R_WB, axis_W, travel_lo, travel_hi, samples,
         )[0]  # fmt: skip
     return out
+
+
+# The compiled kernels' signatures (numba's notation); loaded compiled on the first call
+# (drake_tt.core.compiled), the other functions above are their callees.
+_A1, _A2, _A4 = "f8[::1]", "f8[:, ::1]", "f8[:, :, :, ::1]"
+_GRID = f"{_A1}, {_A1}, {_A1}, {_A1}, {_A4}"
+_PLACEMENT = f"{_A1}, {_A2}, {_A1}, f8, f8, i8"
+SIGNATURES = {
+    "reach_margin": f"Tuple((f8, f8[:], f8))({_GRID}, {_A1}, f8, f8, {_PLACEMENT})",
+    "reach_margins": f"f8[:]({_GRID}, {_A2}, {_A1}, {_A1}, {_PLACEMENT})",
+}
+compiled.install(
+    globals(),
+    ("reach_margin", "reach_margins"),
+    SIGNATURES,
+    jit_only=("_locate", "_interpolate", "_rotate", "_margin_at"),
+)
 
 
 @dataclass(frozen=True, eq=False)
