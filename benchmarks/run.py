@@ -302,6 +302,8 @@ def real_shots(count: int, cell: str = "kr6") -> dict:
     return ("landing"); of those, "playable" are the ones the ball program does not find
     out of the cell's reach. Arm failures count the solved ball plans whose stroke the arm
     program could not make (unreachable or outside the limits)."""
+    from drake_tt.output.serialize import volume_retries
+
     states = load_real_shots(count)
     results = []
     started = time.perf_counter()
@@ -340,7 +342,7 @@ def real_shots(count: int, cell: str = "kr6") -> dict:
         "legal_rate_landing": rate(legal, landing),
         "legal_rate_playable": rate(legal, playable),
         "arm_failure_rate": rate(arm_failed, ball_solved),
-        "retried": sum(r["retries"] > 0 for r in results),
+        "retried": sum(volume_retries(r) > 0 for r in results),
         "statuses": {
             s: sum(r["rally"] == s for r in results) for s in sorted({r["rally"] for r in results})
         },
