@@ -9,6 +9,9 @@ import numpy as np
 from drake_tt.app import common
 from drake_tt.robot.cell import load_cell
 
+# Seconds ``--meshcat`` waits for a browser to open the live view before the run starts.
+BROWSER_WAIT_S = 10.0
+
 
 def add_parser(sub) -> None:
     parser = sub.add_parser(
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
 
         common.write_json(args.json, ball_plan_json(plan, verification))
     if args.html or args.meshcat:
-        from drake_tt.output.visualization import write_ball_replay
+        from drake_tt.output.visualization import SceneReplay, start_meshcat
 
         run = verification.run if verification else None
         if run is None:
@@ -81,7 +84,13 @@ def run(args: argparse.Namespace) -> int:
 
             run = simulate_ball(state, params, 2.0)
         racket = free_racket(plan.hit) if plan.hit is not None else None
-        meshcat = write_ball_replay(args.html, params, run, free_racket=racket, cell=cell)
+        meshcat = start_meshcat()
+        replay = SceneReplay(meshcat, params, cell=cell)
+        replay.draw_plan(plan)
+        replay.record(run, free_racket=racket)
+        if args.html:
+            with open(args.html, "w") as f:
+                f.write(replay.html())
     if args.json != "-":
         print_plan(plan)
         if verification is not None:
@@ -134,25 +143,25 @@ def print_plan(plan) -> None:
 
 
 def _run_with_arm(args, request, params, options, cell) -> int:
-    from drake_tt.control.rally import plan_rally
+    from drake_tt.control.rally import RallyStatus, plan_rally
     from drake_tt.robot.scene import ArmKinematics
 
-    rally = plan_rally(request, params, options, kinematics=ArmKinematics(cell))
+    viewing = bool(args.html or args.meshcat)
+    rally = plan_rally(
+        request, params, options, kinematics=ArmKinematics(cell), closed_loop=not viewing
+    )
+    meshcat = None
+    if viewing and rally.status == RallyStatus.NOT_SIMULATED:
+        replay = _closed_loop_drawn(args, rally, params, cell)
+        meshcat = replay.meshcat
+        if args.html:
+            with open(args.html, "w") as f:
+                f.write(replay.html())
     plan, arm, loop = rally.ball, rally.arm, rally.closed_loop
     if args.json:
         from drake_tt.output.serialize import rally_json
 
         common.write_json(args.json, rally_json(rally))
-    meshcat = None
-    if (args.html or args.meshcat) and loop is not None:
-        from drake_tt.output.visualization import SceneReplay, start_meshcat
-
-        meshcat = start_meshcat()
-        replay = SceneReplay(meshcat, params, cell=cell)
-        replay.record(loop.ball, arm_positions=loop.arm_positions)
-        if args.html:
-            with open(args.html, "w") as f:
-                f.write(replay.html())
     if args.json != "-":
         print_plan(plan)
         if arm is not None:
@@ -184,3 +193,43 @@ def _run_with_arm(args, request, params, options, cell) -> int:
     if args.meshcat and meshcat is not None:
         common.serve_until_interrupted(meshcat)
     return 0 if rally.ok else 1
+
+
+def _closed_loop_drawn(args, rally, params, cell):
+    """Runs the rally's closed loop with its Meshcat view in the diagram: drawn live (at
+    real time) with ``--meshcat``, only recorded for ``--html``. Fills in the rally's
+    closed loop and message as :func:`plan_rally` does; returns the LiveReplay."""
+    import sys
+    import time
+
+    from drake_tt.control.closed_loop import run_closed_loop
+    from drake_tt.output.visualization import LiveReplay, start_meshcat
+
+    live = bool(args.meshcat)
+    replay = LiveReplay(start_meshcat(), params, live=live)
+    replay.draw_plan(rally.ball)
+    if live:
+        out = sys.stderr if args.json == "-" else sys.stdout
+        meshcat = replay.meshcat
+        print(f"Meshcat: {meshcat.web_url()}  (the closed loop is drawn live)", file=out)
+        if meshcat.GetNumActiveConnections() == 0:
+            print(f"waiting up to {BROWSER_WAIT_S:g} s for a browser ...", file=out, flush=True)
+            deadline = time.monotonic() + BROWSER_WAIT_S
+            while meshcat.GetNumActiveConnections() == 0 and time.monotonic() < deadline:
+                time.sleep(0.1)
+    started = time.perf_counter()
+    loop = run_closed_loop(
+        rally.ball,
+        rally.arm,
+        params,
+        cell=cell,
+        view=replay.view,
+        realtime_rate=1.0 if live else 0.0,
+    )
+    rally.timings["closed_loop"] = time.perf_counter() - started
+    rally.closed_loop = loop
+    rally.message = (
+        rally.ball.message if loop.legal else f"in the closed-loop simulation {loop.reason}"
+    )
+    replay.finish(loop.ball)
+    return replay
