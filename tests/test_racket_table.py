@@ -186,6 +186,15 @@ def test_plans_over_the_table_keep_the_blade_out_of_the_table_top(over_table_opt
     assert verification.legal, verification.reason
 
 
+@pytest.mark.parametrize("formulation", ["shooting", "report"])
+def test_an_impossible_clearance_fails_naming_the_blade(over_table_options, formulation):
+    """20 cm between the blade and the table cannot be had in a volume at most 10 cm high
+    over the table: an honest failure."""
+    options = dataclasses.replace(over_table_options, formulation=formulation, table_clearance=0.2)
+    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), Params(), options)
+    assert plan.status == FAILED and "blade_above_table" in plan.message, plan.message
+
+
 def test_both_checks_fail_a_ball_plan_with_the_blade_in_the_table(over_table_options):
     params = Params()
     plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), params, over_table_options)
