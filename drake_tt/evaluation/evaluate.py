@@ -36,6 +36,19 @@ import numpy as np
 
 from drake_tt.core.params import Params, load_params
 from drake_tt.evaluation.real_shots import read_shot_file, resolve_data, sample_shots
+from drake_tt.output.serialize import (
+    dump_row,
+    evaluate_row_json,
+    evaluate_settings_json,
+    evaluate_summary_json,
+    failure_reasons,
+    finite_json,
+    shot_error_json,
+    shot_played_json,
+    shot_rally_json,
+    software_versions,
+    volume_retries,  # noqa: F401  (the results file's readers use it from here)
+)
 
 CRASH_HOOK = "DRAKE_TT_EVALUATE_CRASH"  # tests: "id[:marker],..." makes a worker die
 RESULTS_FILE = "results.jsonl"
@@ -100,68 +113,15 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
 
         request = BallRequest(state, target, flight_time)
         ball = plan_ball(request, params, PlannerOptions.for_cell(kinematics.cell))
-        incoming_invalid = ball.hit is None and not ball.out_of_reach
-        if incoming_invalid or ball.out_of_reach:
-            return {
-                "status": str(ball.status),
-                "ball_status": str(ball.status),
-                "reason": ball.message,
-                "out_of_reach": bool(ball.out_of_reach),
-                "incoming_invalid": incoming_invalid,
-                "legal": False,
-                "landing": None,
-                "target_error_m": None,
-                "spin_error_at_hit": None,
-                "ball_s": ball.solve_time_s,
-                "arm_s": None,
-                "volume_retries": 0,
-                "wall_s": time.perf_counter() - started,
-            }
-        result = play(state, target, flight_time, params, kinematics.cell,
-                      camera=CameraConfig(noise_m=noise_m, seed=seed))  # fmt: skip
-        landing = result.landing
-        return {
-            "status": "legal" if result.ok else "not_returned",
-            "ball_status": str(ball.status),
-            "reason": result.message,
-            "out_of_reach": False,
-            "incoming_invalid": False,
-            "legal": result.ok,
-            "landing": None if landing is None else landing.position[0:2].tolist(),
-            "target_error_m": result.landing_error_m,
-            "spin_error_at_hit": result.spin_error_at_hit,
-            "ball_s": ball.solve_time_s,
-            "arm_s": None,
-            "volume_retries": 0,
-            "wall_s": time.perf_counter() - started,
-        }
+        result = None
+        if ball.hit is not None and not ball.out_of_reach:
+            result = play(state, target, flight_time, params, kinematics.cell,
+                          camera=CameraConfig(noise_m=noise_m, seed=seed))  # fmt: skip
+        return shot_played_json(ball, result, time.perf_counter() - started)
     from drake_tt.control.rally import plan_rally
 
     rally = plan_rally(BallRequest(state, target, flight_time), params, kinematics=kinematics)
-    loop = rally.closed_loop
-    landing = None if loop is None or loop.landing is None else loop.landing.position[0:2]
-    return {
-        "status": rally.status.value,
-        "ball_status": str(rally.ball.status),
-        "reason": rally.message,
-        "out_of_reach": bool(rally.ball.out_of_reach),
-        "incoming_invalid": rally.ball.hit is None and not rally.ball.out_of_reach,
-        "arm": None if rally.arm is None else str(rally.arm.status),
-        "legal": bool(loop is not None and loop.legal),
-        "landing": None if landing is None else landing.tolist(),
-        "target_error_m": None if landing is None else float(np.linalg.norm(landing - target)),
-        "ball_s": rally.ball.solve_time_s,
-        "arm_s": None if rally.arm is None else rally.arm.solve_time_s,
-        "volume_retries": rally.retries,
-        "wall_s": time.perf_counter() - started,
-    }
-
-
-def volume_retries(row: dict) -> int:
-    """A line's ball re-plans with a smaller hitting volume (``volume_retries``; lines
-    written before it was named so hold it as ``retries``)."""
-    value = row.get("volume_retries", row.get("retries", 0))
-    return int(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0
+    return shot_rally_json(rally, target, time.perf_counter() - started)
 
 
 def _first_line(text: str) -> str:
@@ -193,27 +153,17 @@ class ShotWorker:
         self.settings_row = dict(settings_row or {})
         self.crash = crash
         self.name = f"{socket.gethostname()}:{os.getpid()}"
+        self.software = software_versions()  # this worker's, which a cluster may vary
 
     def run(self, shot_id: int, state) -> dict:
         _crash_if_asked(shot_id, self.crash)
-        row = {"shot_id": shot_id, "incoming": list(map(float, state)), "worker": self.name,
-               **self.settings_row}  # fmt: skip
         try:
             outcome = shot_outcome(self.kinematics, self.params, state, self.target,
                                    self.flight_time, self.noise_m, seed=shot_id)  # fmt: skip
         except Exception as err:  # the shot's own failure, recorded with its cause
-            outcome = _error_outcome(_reason(err))
-        return {**row, **outcome}
-
-
-def _error_outcome(reason: str) -> dict:
-    return {
-        "status": "error",
-        "reason": reason,
-        "legal": False,
-        "out_of_reach": False,
-        "incoming_invalid": False,
-    }
+            outcome = shot_error_json(_reason(err))
+        return evaluate_row_json(shot_id, state, self.name, self.settings_row, outcome,
+                                 self.software)  # fmt: skip
 
 
 def _crash_if_asked(shot_id: int, spec: str) -> None:
@@ -291,32 +241,6 @@ def prepare_for_append(path: Path) -> None:
         return
     with open(path, "ab") as f:
         f.write(b"\n")
-
-
-def finite_json(value, where: str = "", found: list[str] | None = None):
-    """``value`` with every NaN or infinity replaced by None; ``found`` collects where."""
-    if isinstance(value, float) and not math.isfinite(value):
-        if found is not None:
-            found.append(where or "value")
-        return None
-    if isinstance(value, (np.floating, np.integer)):
-        return finite_json(value.item(), where, found)
-    if isinstance(value, dict):
-        return {k: finite_json(v, f"{where}.{k}" if where else str(k), found)
-                for k, v in value.items()}  # fmt: skip
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [finite_json(v, f"{where}[{i}]", found) for i, v in enumerate(list(value))]
-    return value
-
-
-def dump_row(row: dict) -> str:
-    """One JSON line; a non-finite number is written as null and named in
-    ``non_finite`` (never as the invalid bare ``NaN``)."""
-    found: list[str] = []
-    clean = finite_json(row, found=found)
-    if found:
-        clean["non_finite"] = found
-    return json.dumps(clean, allow_nan=False)
 
 
 # Settings ----------------------------------------------------------------------------
@@ -547,7 +471,7 @@ def evaluate(
     try:
         out.mkdir(parents=True, exist_ok=True)
         if not known:
-            payload = {"settings": settings, "hash": digest}
+            payload = evaluate_settings_json(settings, digest)
             (out / SETTINGS_FILE).write_text(json.dumps(payload, indent=1) + "\n")
     except OSError as err:
         raise EvaluateError("out", f"cannot write {str(out)!r}: {err.strerror}") from None
@@ -572,19 +496,27 @@ def evaluate(
         if row["shot_id"] in wanted:
             latest[row["shot_id"]] = row
     final = list(latest.values())
-    summary = summarise(final, config, time.perf_counter() - started, len(todo))
-    summary.update(
+    wall_s = time.perf_counter() - started
+    plot = None
+    if final:
+        plot_summary(final, config, out / "summary.png")
+        plot = str(out / "summary.png")
+    summary = evaluate_summary_json(
+        final,
         data=str(data_file),
+        cell=config.cell,
+        target=config.target,
+        flight_time_s=config.flight_time,
+        noise_m=config.noise_m,
+        wall_s=wall_s,
+        played=len(todo),
         settings_hash=digest,
         errors_now=sum(latest.get(s.id, {}).get("status") == "error" for s in todo),
         interrupted=interrupted,
-        skipped_records=dict(found.skipped),
+        skipped_records=found.skipped,
         bad_result_lines=len(bad),
+        plot=plot,
     )
-    summary["plot"] = None
-    if final:
-        plot_summary(final, config, out / "summary.png")
-        summary["plot"] = str(out / "summary.png")
     (out / "summary.json").write_text(
         json.dumps(finite_json(summary), indent=1, allow_nan=False) + "\n"
     )
@@ -643,9 +575,8 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings)
                     try:
                         row = ray.get(ready[0])
                     except RayError as err:
-                        row = {"shot_id": shot.id, "incoming": shot.state.tolist(),
-                               "worker": None, **row_settings,
-                               **_error_outcome(_reason(err))}  # fmt: skip
+                        row = evaluate_row_json(shot.id, shot.state, None, row_settings,
+                                                shot_error_json(_reason(err)))  # fmt: skip
                     f.write(dump_row(row) + "\n")
                     f.flush()
                     bar.update(1)
@@ -660,63 +591,6 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings)
         if started_here:
             ray.shutdown()
     return interrupted
-
-
-def summarise(rows: list[dict], config: EvaluateConfig, wall_s: float, played: int) -> dict:
-    """The run's numbers, from its result lines."""
-    landing = [r for r in rows if not r.get("incoming_invalid") and r["status"] != "error"]
-    playable = [r for r in landing if not r.get("out_of_reach")]
-    legal = [r for r in playable if r["legal"]]
-    errors = [r for r in rows if r["status"] == "error"]
-    statuses: dict[str, int] = {}
-    for r in rows:
-        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    workers: dict[str, int] = {}
-    for r in rows:
-        if r.get("worker"):
-            workers[r["worker"]] = workers.get(r["worker"], 0) + 1
-
-    def rate(part, whole):
-        return len(part) / len(whole) if whole else None
-
-    target_errors = [
-        r["target_error_m"]
-        for r in legal
-        if isinstance(r.get("target_error_m"), (int, float)) and math.isfinite(r["target_error_m"])
-    ]
-    return {
-        "data": str(config.data),
-        "cell": config.cell,
-        "target": list(config.target),
-        "flight_time_s": config.flight_time,
-        "noise_m": config.noise_m,
-        "shots": len(rows),
-        "errors": len(errors),
-        "landing_on_robot_half": len(landing),
-        "playable": len(playable),
-        "legal": len(legal),
-        "legal_rate_landing": rate(legal, landing),
-        "legal_rate_playable": rate(legal, playable),
-        "out_of_reach_rate_landing": rate([r for r in landing if r.get("out_of_reach")], landing),
-        "statuses": statuses,
-        "volume_retried": sum(volume_retries(r) > 0 for r in rows),
-        "target_error_m_median": float(np.median(target_errors)) if target_errors else None,
-        "played_now": played,
-        "wall_time_s": wall_s,
-        "shots_per_second": played / wall_s if played and wall_s > 0 else None,
-        "workers": workers,
-        "failure_reasons": _reasons(rows),
-    }
-
-
-def _reasons(rows) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for r in rows:
-        if r["legal"] or r.get("incoming_invalid"):
-            continue
-        reason = (r.get("reason") or r["status"]).split(":")[0][:60]
-        out[reason] = out.get(reason, 0) + 1
-    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def plot_summary(rows: list[dict], config: EvaluateConfig, path: Path) -> None:
@@ -758,7 +632,7 @@ def plot_summary(rows: list[dict], config: EvaluateConfig, path: Path) -> None:
         ax.set(xlabel=label, ylabel="legal returns (%)", ylim=(0, 105),
                title="legal rate (landing shots, 8 equal-count bins)")  # fmt: skip
         ax.grid(alpha=0.3)
-    reasons = _reasons(rows)
+    reasons = failure_reasons(rows)
     ax = axes[3]
     names = list(reasons)[:8]
     ax.barh(range(len(names)), [reasons[n] for n in names])

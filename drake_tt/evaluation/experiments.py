@@ -9,20 +9,15 @@ import json
 import os
 import time
 
-import numpy as np
-
 from drake_tt.control.rally import plan_rally
 from drake_tt.core.params import Params
 from drake_tt.evaluation.scenarios import BACKSPIN, TOPSPIN
 from drake_tt.output.plots import Trace, plot_traces
+from drake_tt.output.serialize import demo_json, spin_return_json
 from drake_tt.output.visualization import SceneReplay, start_meshcat
 from drake_tt.planning.ball_program import PlannerOptions
 from drake_tt.robot.cell import RobotCell
 from drake_tt.robot.scene import ArmKinematics
-
-
-def _elevation_deg(normal: np.ndarray) -> float:
-    return float(np.degrees(np.arcsin(np.clip(normal[2], -1.0, 1.0))))
 
 
 def run_spin_experiment(
@@ -50,25 +45,9 @@ def run_spin_experiment(
             f"{scenario.name}: done in {time.perf_counter() - started:.2f} s ({rally.message})",
             flush=True,
         )
-        ball, arm, loop = rally.ball, rally.arm, rally.closed_loop
-        row = {
-            "scenario": scenario.name,
-            "spin_rad_s": list(scenario.spin),
-            "status": ball.status.value,
-            "arm_status": arm.status.value if arm else None,
-            "ok": rally.ok,
-            "planned_elevation_deg": float(np.degrees(ball.hit.elevation)) if ball.hit else None,
-            "closed_loop_elevation_deg": None,
-            "landing_target_error_m": None,
-            "landing_plan_error_m": loop.landing_error_m if loop else None,
-            "solve_time_s": {"ball": ball.solve_time_s, "arm": arm.solve_time_s if arm else None},
-        }
+        loop = rally.closed_loop
+        row = spin_return_json(scenario.name, scenario.spin, scenario.target, rally)
         if loop is not None and loop.racket_at_hit is not None:
-            row["closed_loop_elevation_deg"] = _elevation_deg(loop.racket_at_hit.normal)
-            if loop.landing is not None:
-                row["landing_target_error_m"] = float(
-                    np.linalg.norm(loop.landing.position[0:2] - np.array(scenario.target))
-                )
             if meshcat is not None:
                 replay = SceneReplay(meshcat, params, cell=kinematics.cell)
                 replay.record(loop.ball, arm_positions=loop.arm_positions)
@@ -101,7 +80,7 @@ def run_spin_experiment(
         and back["closed_loop_elevation_deg"] is not None
         and top["closed_loop_elevation_deg"] < 0 < back["closed_loop_elevation_deg"]
     )
-    result = {"rows": rows, "figure": figure, "holds": bool(holds), "out": out}
+    result = demo_json(rows, figure, holds, out)
     with open(os.path.join(out, "demo.json"), "w") as f:
         json.dump(result, f, indent=2)
     return result

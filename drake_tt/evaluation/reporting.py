@@ -29,5 +29,8 @@ def step(what: str):
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
-    path.write_text(json.dumps(data, indent=2) + "\n")
+    """Writes an example's result, after its ``schema_version`` and ``software``."""
+    from drake_tt.output.serialize import EXAMPLE_SCHEMA_VERSION, stamped
+
+    path.write_text(json.dumps(stamped(EXAMPLE_SCHEMA_VERSION, data), indent=2) + "\n")
     print(f"wrote {path}")

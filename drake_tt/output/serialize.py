@@ -1,26 +1,64 @@
 """The one place where results become the documented JSON: each result type
-(:class:`BallRun`, :class:`BallPlan` with its re-simulation, :class:`RallyPlan`) has one
-function building its document. The schemas in ``docs/schema/`` describe exactly these
-documents, and the tests validate every CLI output against them.
+(:class:`BallRun`, :class:`BallPlan` with its re-simulation, :class:`RallyPlan`,
+:class:`PlayResult`, an evaluation's shots) has one function building its document. The
+schemas in ``docs/schema/`` describe exactly these documents, and the tests validate every
+CLI output against them.
+
+Every document starts with ``schema_version`` (an integer per kind of document, raised
+when its layout changes) and ``software`` (the versions of drake_tt, drake, numpy and
+numba that made it). :data:`FIELDS` says which field of each result type a document
+carries and where; a test holds it against the types and the schemas.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from drake_tt.control.player import PlayResult
+from drake_tt.control.closed_loop import ClosedLoopResult
+from drake_tt.control.player import PlayerConfig, PlayResult, Replan
 from drake_tt.control.rally import RallyPlan
+from drake_tt.core.versions import versions
+from drake_tt.perception.camera import CameraConfig
 from drake_tt.planning.arm_program import ArmPlan
-from drake_tt.planning.ball_types import BallPlan, RacketHit
+from drake_tt.planning.ball_types import BallPlan, KnotTrajectory, RacketHit
 from drake_tt.planning.verification import BallVerification
+from drake_tt.sim.events import ContactEvent
 from drake_tt.sim.simulator import BallRun
 
 # Every 10th sample of an arm plan (~20 ms apart) keeps the file small.
 ARM_SAMPLE_STRIDE = 10
+
+# The layout version of each kind of document (its schema's ``schema_version``).
+SIMULATE_SCHEMA_VERSION = 1  # drake-tt simulate --json
+PLAN_SCHEMA_VERSION = 1  # drake-tt plan --json, with or without --no-arm
+PLAY_SCHEMA_VERSION = 1  # drake-tt play --json
+EVALUATE_SETTINGS_SCHEMA_VERSION = 1  # drake-tt evaluate: OUT/settings.json
+EVALUATE_ROW_SCHEMA_VERSION = 1  # drake-tt evaluate: a line of OUT/results.jsonl
+EVALUATE_SUMMARY_SCHEMA_VERSION = 1  # drake-tt evaluate: OUT/summary.json
+DEMO_SCHEMA_VERSION = 1  # drake-tt demo: OUT/demo.json
+EXAMPLE_SCHEMA_VERSION = 1  # an example script's result file: these two fields first
+
+
+@functools.lru_cache(maxsize=1)
+def _software() -> tuple[tuple[str, str], ...]:
+    return tuple(versions().items())
+
+
+def software_versions() -> dict[str, str]:
+    """``{"drake_tt": ..., "drake": ..., "numpy": ..., "numba": ...}`` as installed (read
+    once per process); every document records it under ``software``."""
+    return dict(_software())
+
+
+def stamped(schema_version: int, document: dict[str, Any]) -> dict[str, Any]:
+    """``document`` after its ``schema_version`` and ``software``."""
+    return {"schema_version": schema_version, "software": software_versions(), **document}
 
 
 def dumps(document: dict[str, Any]) -> str:
@@ -28,15 +66,26 @@ def dumps(document: dict[str, Any]) -> str:
     return json.dumps(finite(document), separators=(",", ":"), allow_nan=False)
 
 
+def finite_json(value: Any, where: str = "", found: list[str] | None = None) -> Any:
+    """``value`` as plain JSON values (numpy scalars and arrays too), every NaN or
+    infinity replaced by None; ``found`` collects where they were."""
+    if isinstance(value, float) and not math.isfinite(value):
+        if found is not None:
+            found.append(where or "value")
+        return None
+    if isinstance(value, (np.floating, np.integer)):
+        return finite_json(value.item(), where, found)
+    if isinstance(value, dict):
+        return {k: finite_json(v, f"{where}.{k}" if where else str(k), found)
+                for k, v in value.items()}  # fmt: skip
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [finite_json(v, f"{where}[{i}]", found) for i, v in enumerate(list(value))]
+    return value
+
+
 def finite(value: Any) -> Any:
     """``value`` with every NaN or infinity replaced by None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite(v) for v in value]
-    return value
+    return finite_json(value)
 
 
 def _list(a) -> list | None:
@@ -45,7 +94,7 @@ def _list(a) -> list | None:
 
 def ball_run_json(run: BallRun) -> dict[str, Any]:
     """``drake-tt simulate --json``."""
-    return {
+    return stamped(SIMULATE_SCHEMA_VERSION, {
         "end": run.end,
         "events": [e.as_dict() for e in run.events],
         "trajectory": {
@@ -54,7 +103,7 @@ def ball_run_json(run: BallRun) -> dict[str, Any]:
             "velocity": run.velocity.tolist(),
             "spin": run.spin.tolist(),
         },
-    }
+    })  # fmt: skip
 
 
 def hit_json(hit: RacketHit) -> dict[str, Any]:
@@ -87,7 +136,7 @@ def _planned_landing(plan: BallPlan) -> dict[str, Any]:
 
 def _ball_document(plan: BallPlan, landing: dict[str, Any] | None, times: dict) -> dict:
     """The fields every plan document shares."""
-    document: dict[str, Any] = {
+    document: dict[str, Any] = stamped(PLAN_SCHEMA_VERSION, {
         "status": plan.status.value,
         "message": plan.message,
         "solver": plan.options.solver,
@@ -99,7 +148,7 @@ def _ball_document(plan: BallPlan, landing: dict[str, Any] | None, times: dict) 
         "hit": hit_json(plan.hit) if plan.hit is not None else None,
         "landing": landing,
         "solve_time_s": times,
-    }
+    })  # fmt: skip
     if plan.hit is not None:
         document["knots"] = {
             "time": plan.knots.time.tolist(),
@@ -192,7 +241,7 @@ def play_json(result: PlayResult) -> dict[str, Any]:
     camera = result.camera
     hit = result.planned_hit
     landing = result.landing
-    return {
+    return {  # PLAY_STAMP_PENDING
         "ok": result.ok,
         "message": result.message,
         "camera": {
@@ -253,4 +302,378 @@ def play_json(result: PlayResult) -> dict[str, Any]:
         ],
         "arm": arm_json(result.arm_plan),
         "wall_time_s": result.wall_time_s,
+    }  # PLAY_STAMP_PENDING
+
+
+# drake-tt evaluate -------------------------------------------------------------------
+
+
+def evaluate_settings_json(settings: dict[str, Any], digest: str) -> dict[str, Any]:
+    """``OUT/settings.json``: what the run plays (``settings``) and their hash."""
+    return stamped(EVALUATE_SETTINGS_SCHEMA_VERSION, {"settings": settings, "hash": digest})
+
+
+def _unplayed(ball: BallPlan, incoming_invalid: bool, wall_s: float) -> dict[str, Any]:
+    return {
+        "status": str(ball.status),
+        "ball_status": str(ball.status),
+        "reason": ball.message,
+        "out_of_reach": bool(ball.out_of_reach),
+        "incoming_invalid": incoming_invalid,
+        "legal": False,
+        "landing": None,
+        "target_error_m": None,
+        "spin_error_at_hit": None,
+        "ball_s": ball.solve_time_s,
+        "arm_s": None,
+        "volume_retries": 0,
+        "wall_s": wall_s,
     }
+
+
+def shot_played_json(ball: BallPlan, result: PlayResult | None, wall_s: float) -> dict:
+    """A shot's outcome in the player loop: ``ball`` is the perfect-information plan that
+    classifies the incoming ball; ``result`` is None when it was not played (it misses
+    the table, or the arm cannot meet it)."""
+    if result is None:
+        return _unplayed(ball, ball.hit is None and not ball.out_of_reach, wall_s)
+    landing = result.landing
+    return {
+        "status": "legal" if result.ok else "not_returned",
+        "ball_status": str(ball.status),
+        "reason": result.message,
+        "out_of_reach": False,
+        "incoming_invalid": False,
+        "legal": result.ok,
+        "landing": None if landing is None else landing.position[0:2].tolist(),
+        "target_error_m": result.landing_error_m,
+        "spin_error_at_hit": result.spin_error_at_hit,
+        "ball_s": ball.solve_time_s,
+        "arm_s": None,
+        "volume_retries": 0,
+        "wall_s": wall_s,
+    }
+
+
+def shot_rally_json(rally: RallyPlan, target, wall_s: float) -> dict[str, Any]:
+    """A shot's outcome with perfect information (``plan_rally`` and its closed loop)."""
+    loop = rally.closed_loop
+    landing = None if loop is None or loop.landing is None else loop.landing.position[0:2]
+    target = np.asarray(target, dtype=float)
+    return {
+        "status": rally.status.value,
+        "ball_status": str(rally.ball.status),
+        "reason": rally.message,
+        "out_of_reach": bool(rally.ball.out_of_reach),
+        "incoming_invalid": rally.ball.hit is None and not rally.ball.out_of_reach,
+        "arm": None if rally.arm is None else str(rally.arm.status),
+        "legal": bool(loop is not None and loop.legal),
+        "landing": None if landing is None else landing.tolist(),
+        "target_error_m": None if landing is None else float(np.linalg.norm(landing - target)),
+        "ball_s": rally.ball.solve_time_s,
+        "arm_s": None if rally.arm is None else rally.arm.solve_time_s,
+        "volume_retries": rally.retries,
+        "wall_s": wall_s,
+    }
+
+
+def shot_error_json(reason: str) -> dict[str, Any]:
+    """A shot that raised or whose worker died: its outcome is the reason."""
+    return {
+        "status": "error",
+        "reason": reason,
+        "legal": False,
+        "out_of_reach": False,
+        "incoming_invalid": False,
+    }
+
+
+def evaluate_row_json(
+    shot_id: int,
+    incoming,
+    worker: str | None,
+    settings_row: dict[str, Any],
+    outcome: dict[str, Any],
+    software: dict[str, str] | None = None,
+) -> dict[str, Any]:
+    """A line of ``OUT/results.jsonl``: the shot, who played it, the run's settings
+    (``settings_row``) and its outcome; ``software`` is the versions of the process
+    that played it (default: this one's)."""
+    return {
+        "schema_version": EVALUATE_ROW_SCHEMA_VERSION,
+        "software": dict(software) if software is not None else software_versions(),
+        "shot_id": shot_id,
+        "incoming": [float(v) for v in incoming],
+        "worker": worker,
+        **settings_row,
+        **outcome,
+    }
+
+
+def dump_row(row: dict) -> str:
+    """One JSON line; a non-finite number is written as null and named in
+    ``non_finite`` (never as the invalid bare ``NaN``)."""
+    found: list[str] = []
+    clean = finite_json(row, found=found)
+    if found:
+        clean["non_finite"] = found
+    return json.dumps(clean, allow_nan=False)
+
+
+def volume_retries(row: dict) -> int:
+    """A line's ball re-plans with a smaller hitting volume (``volume_retries``; lines
+    written before it was named so hold it as ``retries``)."""
+    value = row.get("volume_retries", row.get("retries", 0))
+    return int(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0
+
+
+def failure_reasons(rows: list[dict]) -> dict[str, int]:
+    """How many shots were not returned for each reason (its text before a colon), most
+    frequent first; shots that miss the table do not count."""
+    out: dict[str, int] = {}
+    for r in rows:
+        if r["legal"] or r.get("incoming_invalid"):
+            continue
+        reason = (r.get("reason") or r["status"]).split(":")[0][:60]
+        out[reason] = out.get(reason, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def evaluate_summary_json(
+    rows: list[dict],
+    *,
+    data: str,
+    cell: str,
+    target,
+    flight_time_s: float,
+    noise_m: float,
+    wall_s: float,
+    played: int,
+    settings_hash: str,
+    errors_now: int,
+    interrupted: bool,
+    skipped_records: dict[str, int],
+    bad_result_lines: int,
+    plot: str | None,
+) -> dict[str, Any]:
+    """``OUT/summary.json``: the run's numbers, from its result lines (the last line of
+    each shot), and how this run went."""
+    landing = [r for r in rows if not r.get("incoming_invalid") and r["status"] != "error"]
+    playable = [r for r in landing if not r.get("out_of_reach")]
+    legal = [r for r in playable if r["legal"]]
+    errors = [r for r in rows if r["status"] == "error"]
+    statuses: dict[str, int] = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    workers: dict[str, int] = {}
+    for r in rows:
+        if r.get("worker"):
+            workers[r["worker"]] = workers.get(r["worker"], 0) + 1
+
+    def rate(part, whole):
+        return len(part) / len(whole) if whole else None
+
+    target_errors = [
+        r["target_error_m"]
+        for r in legal
+        if isinstance(r.get("target_error_m"), (int, float)) and math.isfinite(r["target_error_m"])
+    ]
+    return stamped(EVALUATE_SUMMARY_SCHEMA_VERSION, {
+        "data": data,
+        "cell": cell,
+        "target": [float(v) for v in target],
+        "flight_time_s": flight_time_s,
+        "noise_m": noise_m,
+        "shots": len(rows),
+        "errors": len(errors),
+        "landing_on_robot_half": len(landing),
+        "playable": len(playable),
+        "legal": len(legal),
+        "legal_rate_landing": rate(legal, landing),
+        "legal_rate_playable": rate(legal, playable),
+        "out_of_reach_rate_landing": rate([r for r in landing if r.get("out_of_reach")], landing),
+        "statuses": statuses,
+        "volume_retried": sum(volume_retries(r) > 0 for r in rows),
+        "target_error_m_median": float(np.median(target_errors)) if target_errors else None,
+        "played_now": played,
+        "wall_time_s": wall_s,
+        "shots_per_second": played / wall_s if played and wall_s > 0 else None,
+        "workers": workers,
+        "failure_reasons": failure_reasons(rows),
+        "settings_hash": settings_hash,
+        "errors_now": errors_now,
+        "interrupted": interrupted,
+        "skipped_records": dict(skipped_records),
+        "bad_result_lines": bad_result_lines,
+        "plot": plot,
+    })  # fmt: skip
+
+
+# drake-tt demo -----------------------------------------------------------------------
+
+
+def _elevation_deg(normal: np.ndarray) -> float:
+    return float(np.degrees(np.arcsin(np.clip(normal[2], -1.0, 1.0))))
+
+
+def spin_return_json(scenario: str, spin, target, rally: RallyPlan) -> dict[str, Any]:
+    """A row of ``demo.json``: one scenario's stroke, planned and played in closed loop
+    (the face's elevation planned and at the contact, the landing's errors)."""
+    ball, arm, loop = rally.ball, rally.arm, rally.closed_loop
+    row = {
+        "scenario": scenario,
+        "spin_rad_s": [float(v) for v in spin],
+        "status": ball.status.value,
+        "arm_status": arm.status.value if arm else None,
+        "ok": rally.ok,
+        "planned_elevation_deg": float(np.degrees(ball.hit.elevation)) if ball.hit else None,
+        "closed_loop_elevation_deg": None,
+        "landing_target_error_m": None,
+        "landing_plan_error_m": loop.landing_error_m if loop else None,
+        "solve_time_s": {"ball": ball.solve_time_s, "arm": arm.solve_time_s if arm else None},
+    }
+    if loop is not None and loop.racket_at_hit is not None:
+        row["closed_loop_elevation_deg"] = _elevation_deg(loop.racket_at_hit.normal)
+        if loop.landing is not None:
+            row["landing_target_error_m"] = float(
+                np.linalg.norm(loop.landing.position[0:2] - np.asarray(target, dtype=float))
+            )
+    return row
+
+
+def demo_json(rows: list[dict], figure: str, holds: bool, out: str) -> dict[str, Any]:
+    """``OUT/demo.json``: the rows, the figure and whether the result holds."""
+    return stamped(DEMO_SCHEMA_VERSION, {"rows": rows, "figure": figure, "holds": bool(holds),
+                                         "out": out})  # fmt: skip
+
+
+# Which field of each result type each document carries ------------------------------
+
+
+@dataclass(frozen=True)
+class FieldMap:
+    """Where a document of ``kind`` (its schema ``docs/schema/<kind>.schema.json``)
+    carries the fields of ``type``: ``carried`` maps a field to the document's properties
+    holding it (dotted paths from the top, ``[]`` for the items of an array); ``omitted``
+    names the fields the document leaves out."""
+
+    type: type
+    kind: str
+    carried: dict[str, tuple[str, ...]]
+    omitted: tuple[str, ...] = ()
+
+
+def _same(prefix: str, *names: str) -> dict[str, tuple[str, ...]]:
+    return {name: (f"{prefix}{name}",) for name in names}
+
+
+_HIT_VECTORS = ("ball_position", "ball_velocity_before", "ball_velocity_after",
+                "ball_spin_before", "ball_spin_after", "racket_position", "racket_normal",
+                "racket_velocity")  # fmt: skip
+_CLOSED_LOOP_LANDING = {
+    "legal": ("landing.legal",),
+    "reason": ("landing.simulation",),
+    "landing": ("landing.simulated_position",),
+    "landing_time_after_hit": ("landing.simulated_time_after_hit",),
+    "landing_error_m": ("landing.error_m",),
+}
+
+FIELDS: tuple[FieldMap, ...] = (
+    FieldMap(BallRun, "simulate", {
+        "time": ("trajectory.time",),
+        "state": ("trajectory.position", "trajectory.velocity", "trajectory.spin"),
+        "events": ("events",),
+        "end": ("end",),
+    }, omitted=("wall_time_s", "steps")),
+    FieldMap(ContactEvent, "simulate", _same("events[].", "kind", "time", "position",
+             "velocity_before", "velocity_after", "spin_before", "spin_after", "detail")),
+    FieldMap(BallPlan, "plan", {
+        **_same("", "status", "message", "hit", "knots", "violated_constraints",
+                "evaluations", "solver_status"),
+        "request": ("landing.target", "landing.target_time_after_hit"),
+        "options": ("solver", "formulation", "cost"),
+        "landing_position": ("landing.planned_position",),
+        "landing_time_after_hit": ("landing.planned_time_after_hit",),
+        "landing_error_m": ("landing.target_error_m",),
+        "time_error_s": ("landing.time_error_s",),
+        "solve_time_s": ("solve_time_s.ball",),
+    }, omitted=("decision", "out_of_reach")),
+    FieldMap(RacketHit, "plan", {
+        **_same("hit.", "time", *_HIT_VECTORS),
+        "elevation": ("hit.racket_elevation_deg", "hit.racket_rpy"),
+        "azimuth": ("hit.racket_azimuth_deg", "hit.racket_rpy"),
+    }),
+    FieldMap(KnotTrajectory, "plan", _same("knots.", "time", "state", "phase")),
+    FieldMap(BallVerification, "plan", {
+        "legal": ("landing.legal",),
+        "reason": ("landing.simulation",),
+        "landing_position": ("landing.simulated_position",),
+        "landing_time_after_hit": ("landing.simulated_time_after_hit",),
+        "error_m": ("landing.error_m",),
+        "wall_time_s": ("solve_time_s.verify",),
+    }, omitted=("hit", "run")),
+    FieldMap(ArmPlan, "plan", {
+        **_same("arm.", "status", "message", "joint_names", "time", "q", "qdot",
+                "within_limits", "peak_joint_speed_fraction", "peak_acceleration_fraction",
+                "peak_torque_fraction", "hit_errors", "problems"),
+        "solve_time_s": ("solve_time_s.arm",),
+    }, omitted=("hit_time", "trajectory", "qddot", "torque", "solver_status", "q_hit",
+                "method")),
+    FieldMap(RallyPlan, "plan", {
+        "ball": ("ball_status", "ball_message"),
+        "arm": ("arm",),
+        "closed_loop": ("landing.simulated_position", "landing.error_m"),
+        "message": ("message",),
+        "timings": ("solve_time_s.closed_loop",),
+    }, omitted=("retries",)),
+    FieldMap(ClosedLoopResult, "plan", _CLOSED_LOOP_LANDING,
+             omitted=("hit", "racket_at_hit", "racket_position_error_m",
+                      "racket_velocity_error_m_s", "ball", "arm_time", "arm_q",
+                      "arm_torque_peak_fraction", "wall_time_s")),
+    FieldMap(PlayResult, "play", {
+        **_same("", "ok", "message", "camera", "target", "detections", "replans",
+                "wall_time_s"),
+        **_same("estimate.", "spin_true", "spin_at_hit", "spin_error_at_hit",
+                "position_rmse_m", "history"),
+        "config": ("replan",),
+        "true_state": ("true_initial_state",),
+        "hit": ("hit.contact_time",),
+        "landing": ("landing.position",),
+        "legal": ("landing.legal",),
+        "landing_error_m": ("landing.error_m",),
+        "planned_hit": ("hit.time", "hit.racket_position", "hit.racket_normal",
+                        "hit.racket_velocity"),
+        "arm_plan": ("arm",),
+    }, omitted=("ball", "arm_time", "arm_q")),
+    FieldMap(CameraConfig, "play", _same("camera.", "rate_hz", "noise_m", "latency_s",
+                                         "dropout", "seed")),
+    FieldMap(PlayerConfig, "play", {
+        "replan_rate_hz": ("replan.rate_hz",),
+        "freeze_s": ("replan.freeze_s",),
+        "replan": ("replan.replanning",),
+    }, omitted=("min_detections", "max_position_std_m")),
+    FieldMap(Replan, "play", _same("replans[].", "time", "solve_time_s", "status",
+                                   "hit_time", "landing")),
+    FieldMap(RallyPlan, "evaluate_row", {
+        "ball": ("ball_status", "out_of_reach", "incoming_invalid", "ball_s"),
+        "arm": ("arm", "arm_s"),
+        "closed_loop": ("legal", "landing", "target_error_m"),
+        "message": ("reason",),
+        "retries": ("volume_retries",),
+    }, omitted=("timings",)),
+    FieldMap(PlayResult, "evaluate_row", {
+        "ok": ("status", "legal"),
+        "message": ("reason",),
+        "landing": ("landing",),
+        "landing_error_m": ("target_error_m",),
+        "spin_error_at_hit": ("spin_error_at_hit",),
+    }, omitted=("camera", "config", "target", "true_state", "hit", "legal", "spin_true",
+                "spin_at_hit", "position_rmse_m", "history", "detections", "replans",
+                "planned_hit", "arm_plan", "ball", "arm_time", "arm_q", "wall_time_s")),
+    FieldMap(RallyPlan, "demo", {
+        "ball": ("rows[].status", "rows[].planned_elevation_deg", "rows[].solve_time_s.ball"),
+        "arm": ("rows[].arm_status", "rows[].solve_time_s.arm"),
+        "closed_loop": ("rows[].closed_loop_elevation_deg", "rows[].landing_target_error_m",
+                        "rows[].landing_plan_error_m"),
+    }, omitted=("message", "timings", "retries")),
+)  # fmt: skip
