@@ -118,6 +118,18 @@ def test_the_player_diagram_has_named_systems_and_ports():
         assert system in dot
 
 
+def _replans_in_the_freeze_window(result) -> list[float]:
+    """Times of the re-plans made less than ``freeze_s`` before the planned hit of the
+    stroke being played (there must be none: no new stroke in the last 0.1 s)."""
+    late, planned_hit = [], None
+    for r in result.replans:
+        if planned_hit is not None and r.time > planned_hit - result.config.freeze_s:
+            late.append(r.time)
+        if r.handed_over:
+            planned_hit = r.hit_time
+    return late
+
+
 def test_without_noise_the_loop_reproduces_the_perfect_information_plan():
     params = Params()
     request = TOPSPIN.request()
@@ -126,11 +138,16 @@ def test_without_noise_the_loop_reproduces_the_perfect_information_plan():
                   camera=camera)  # fmt: skip
     reference = plan_ball(request, params)
     hit = result.planned_hit
-    assert result.ok and result.spin_error_at_hit < 1e-3
-    assert abs(hit.time - reference.hit.time) < 1e-4
-    assert np.linalg.norm(hit.racket_position - reference.hit.racket_position) < 1e-4
-    assert hit.racket_normal @ reference.hit.racket_normal > np.cos(np.radians(0.05))
-    assert result.landing_error_m < 0.005
+    # Measured: hit 0.2 µs, 16 µm and 0.024° from the reference, landing 0.11 mm from
+    # the target. The estimate itself is exact to 0.1 µm and 0.008 rad/s: a cold plan
+    # from it is within 0.001° of the reference; the player's last plan, warm-started
+    # from its previous ones, converges 0.024° away.
+    assert result.ok and result.spin_error_at_hit < 1e-4
+    assert abs(hit.time - reference.hit.time) < 1e-6
+    assert np.linalg.norm(hit.racket_position - reference.hit.racket_position) < 20e-6
+    assert hit.racket_normal @ reference.hit.racket_normal > np.cos(np.radians(0.03))
+    assert result.landing_error_m < 0.001
+    assert not _replans_in_the_freeze_window(result)
 
 
 def test_the_report_spin_result_survives_estimation():
@@ -143,6 +160,9 @@ def test_the_report_spin_result_survives_estimation():
         result = play(r.initial_state, r.target, r.flight_time, params)
         assert result.ok, result.message
         assert result.spin_error_at_hit < 0.15
+        assert not _replans_in_the_freeze_window(result)
+        handed = [r for r in result.replans if r.handed_over]
+        assert handed[-1].time <= result.hit.time - result.config.freeze_s
         faces[scenario.name] = result.planned_hit.racket_normal[2]
     assert faces["topspin"] < 0.0 < faces["backspin"]
 
@@ -152,6 +172,7 @@ def test_cli_play_writes_its_json_and_exits_2_on_bad_input(tmp_path, capsys):
     ball = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5", "--spin", "0,150,0"]
     code = main(["play", *ball, "--target", "0.9,-0.3", "--time", "0.45", "--plan-once",
                  "--json", str(out)])  # fmt: skip
+    capsys.readouterr()  # the run's progress lines
     data = json.loads(out.read_text())
     # Planned once, from the first confident estimate (spin still unknown): the exit
     # status follows the outcome, whichever it is.
@@ -165,5 +186,5 @@ def test_cli_play_writes_its_json_and_exits_2_on_bad_input(tmp_path, capsys):
 
 
 def test_the_planner_config_rejects_bad_rates():
-    with pytest.raises(ValueError, match="--replan-rate"):
+    with pytest.raises(ValueError, match=r"replan_rate_hz 0.1 is outside \[1, 500\] Hz"):
         PlayerConfig(replan_rate_hz=0.1)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import time
 
 import numpy as np
 
@@ -65,8 +67,84 @@ def add_parser(sub) -> None:
         action="store_true",
         help="plan once from the first confident estimate, never re-plan",
     )
-    parser.add_argument("--seed", type=int, default=0, help="the camera's random seed")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="the camera's random seed, 0 to 2^32 - 1 (default 0)"
+    )
+    parser.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="write a figure: the estimate (±1σ) against the truth, and the re-plans over time",
+    )
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (it goes to standard error, over simulated time)",
+    )
     common.add_common(parser)
+
+
+PROGRESS_LINE_S = 2.0  # s of wall time between progress lines when not on a terminal
+
+# A CameraConfig or PlayerConfig field -> (its flag, the flag's unit per the field's, unit).
+FLAGS = {
+    "rate_hz": ("--camera-rate", 1.0, "Hz"),
+    "noise_m": ("--noise-mm", 1e3, "mm"),
+    "latency_s": ("--latency-ms", 1e3, "ms"),
+    "dropout": ("--dropout", 1.0, ""),
+    "seed": ("--seed", 1, ""),
+    "replan_rate_hz": ("--replan-rate", 1.0, "Hz"),
+}
+
+
+def _flag_error(err) -> UsageError:
+    """The library's error (naming a field, in its units) in the flag's words and units."""
+    flag, scale, unit = FLAGS[err.parameter]
+
+    def fmt(x):
+        return str(x) if isinstance(x, int) else f"{x * scale:g}"
+
+    value = err.value if isinstance(err.value, (int, float)) else None
+    shown = fmt(value) if value is not None else repr(err.value)
+    allowed = f"[{fmt(err.low)}, {fmt(err.high)}] {unit}".rstrip()
+    return UsageError(f"{flag} {shown} is outside {allowed}")
+
+
+class _Progress:
+    """Progress over the run's simulated time on standard error (never on standard
+    output): a tqdm bar on a terminal, else a line every PROGRESS_LINE_S of wall time.
+    The total is the run's planned end, unknown until the first stroke."""
+
+    def __init__(self, disabled: bool):
+        from tqdm import tqdm
+
+        self._disabled, self._terminal = disabled, sys.stderr.isatty()
+        self._started = self._last = time.perf_counter()
+        self._bar = None
+        if not disabled and self._terminal:
+            self._bar = tqdm(
+                total=None, desc="play", unit="s", file=sys.stderr,
+                bar_format="{desc}: {n:.2f} of {total_fmt} s simulated, {elapsed} elapsed",
+            )  # fmt: skip
+
+    def update(self, t: float, end: float | None) -> None:
+        if self._bar is not None:
+            if end is not None:
+                self._bar.total = round(end, 2)
+            self._bar.n = round(t, 2)
+            self._bar.refresh()
+        elif not self._disabled and time.perf_counter() - self._last >= PROGRESS_LINE_S:
+            self._last = time.perf_counter()
+            total = f"{end:.2f}" if end is not None else "?"
+            elapsed = self._last - self._started
+            print(f"play: {t:.2f} of {total} s simulated, {elapsed:.0f} s elapsed",
+                  file=sys.stderr, flush=True)  # fmt: skip
+
+    def __enter__(self) -> _Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
     state = common.checked_ball_state(args, params)
     common.check_target(args.target, params)
     common.check_outputs(args)
+    common.check_writable(args.plot, "--plot")
     try:
         camera = CameraConfig(
             rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,
@@ -85,9 +164,15 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
         config = PlayerConfig(replan_rate_hz=args.replan_rate, replan=not args.plan_once)
     except (CameraConfigError, PlayerConfigError) as err:
-        raise UsageError(str(err)) from None
+        raise _flag_error(err) from None
     cell = load_cell(args.cell)
-    result = play(state, args.target, args.time, params, cell, camera, config)
+    with _Progress(disabled=args.no_progress) as progress:
+        result = play(state, args.target, args.time, params, cell, camera, config,
+                      progress=progress.update)  # fmt: skip
+    if args.plot:
+        from drake_tt.output.plots import plot_play
+
+        plot_play(result, args.plot)
     if args.json:
         from drake_tt.output.serialize import play_json
 
@@ -135,6 +220,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"play: {verdict}: {result.message}; landed at {where}{err}")
         if args.html:
             print(f"wrote replay {args.html}")
+        if args.plot:
+            print(f"wrote figure {args.plot}")
     if args.meshcat and meshcat is not None:
         common.serve_until_interrupted(meshcat)
     return 0 if result.ok else 1

@@ -16,7 +16,9 @@ before the planned hit (docs/design.md, "The player loop").
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -44,9 +46,25 @@ from drake_tt.sim.simulator import (
     resolving_max_step,
 )
 
+# How long play() runs: until the return's planned landing plus LANDING_MARGIN_S (the
+# judge needs the first table contact after the hit, which a plan off by a few ms still
+# reaches well inside it), or until the ball's run ends (floor, net, rest); before any
+# plan, and at the most, MAX_RUN_S (an incoming ball reaching the arm within 10 s, then a
+# return of the longest allowed flight time, 5 s).
+LANDING_MARGIN_S = 0.5
+MAX_RUN_S = 15.0
+RUN_CHUNK_S = 0.05  # simulated time between checks of the deadline (and progress reports)
+
 
 class PlayerConfigError(ValueError):
-    """A player setting outside its range; the message names it."""
+    """A player setting outside its range. ``parameter`` names the
+    :class:`PlayerConfig` field; ``value``, ``low``, ``high`` are in its units."""
+
+    def __init__(self, parameter: str, value: float, low: float, high: float, unit: str):
+        super().__init__(f"{parameter} {value:g} is outside [{low:g}, {high:g}] {unit}")
+        self.parameter, self.value, self.low, self.high, self.unit = (
+            parameter, value, low, high, unit,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -59,7 +77,7 @@ class PlayerConfig:
 
     def __post_init__(self):
         if not (1.0 <= self.replan_rate_hz <= 500.0):
-            raise PlayerConfigError(f"--replan-rate {self.replan_rate_hz:g} is outside [1, 500] Hz")
+            raise PlayerConfigError("replan_rate_hz", self.replan_rate_hz, 1.0, 500.0, "Hz")
 
 
 @dataclass
@@ -67,8 +85,16 @@ class Replan:
     time: float  # s, on the ball's clock
     solve_time_s: float  # ball and arm programs
     status: str  # the ball plan's status, or why no stroke was handed over
-    hit_time: float | None = None
+    hit_time: float | None = None  # of the stroke handed over (None: none was)
     landing: np.ndarray | None = None  # the plan's landing point
+    hit_point: np.ndarray | None = None  # the ball's centre at the planned hit
+    estimate_time: float | None = None  # s: the time of the estimate planned from
+    bounced: bool = False  # the estimate had seen the bounce
+
+    @property
+    def handed_over(self) -> bool:
+        """A new stroke replaced the one being played at ``time``."""
+        return self.hit_time is not None
 
 
 @dataclass
@@ -174,7 +200,7 @@ class BallPlanner(LeafSystem):
                 request, self.params, options, warm_start=warm if volume is None else None
             )
             if record is None:
-                record = Replan(t, 0.0, str(ball.status))
+                record = Replan(t, 0.0, str(ball.status), estimate_time=t_est, bounced=bounced)
             if ball.hit is None:
                 break
             hit = replace(ball.hit, time=ball.hit.time + t_est)
@@ -185,6 +211,7 @@ class BallPlanner(LeafSystem):
             if arm.status == ARM_SOLVED:
                 record.status = str(ball.status)
                 record.hit_time, record.landing = hit.time, ball.landing_position[0:2].copy()
+                record.hit_point = np.asarray(hit.ball_position, dtype=float).copy()
                 new.trajectory, new.arm_plan, new.hit_time = arm.trajectory, arm, hit.time
                 new.ball_plan = ball
                 break
@@ -309,10 +336,17 @@ def play(
     camera: CameraConfig | None = None,
     config: PlayerConfig | None = None,
     filter_config: FilterConfig | None = None,
-    end_time: float = 2.5,
+    end_time: float | None = None,
+    progress: Callable[[float, float | None], None] | None = None,
 ) -> PlayResult:
     """Builds the player, runs it from the ball's true ``initial_state`` (the arm at home,
-    at rest) until the return has landed or ``end_time``, and judges it."""
+    at rest) and judges it. The run ends when the ball's run ends (floor, net, rest), or
+    at ``end_time`` if given, else :data:`LANDING_MARGIN_S` after the planned landing of
+    the stroke being played (at most :data:`MAX_RUN_S`). ``progress(t, end)`` is called
+    every :data:`RUN_CHUNK_S` of simulated time with the run's end as now planned (None
+    before the first stroke)."""
+    if end_time is not None and not (math.isfinite(end_time) and 0.0 < end_time <= MAX_RUN_S):
+        raise ValueError(f"end_time must be in (0, {MAX_RUN_S:g}] s, got {end_time}")
     started = time.perf_counter()
     camera, config = camera or CameraConfig(), config or PlayerConfig()
     loop = build_player(params, target, flight_time, cell, camera, config, filter_config)
@@ -328,7 +362,28 @@ def play(
         resolving_max_step(initial_state, params, speed)
     )
     simulator.Initialize()
-    status = simulator.AdvanceTo(end_time)
+    planner_context = loop.planner.GetMyContextFromRoot(context)
+
+    def deadline() -> float | None:
+        if end_time is not None:
+            return end_time
+        s = loop.planner.planner_state(planner_context)
+        if s.hit_time is None or s.ball_plan is None:
+            return None
+        landing = s.hit_time + s.ball_plan.landing_time_after_hit
+        return min(MAX_RUN_S, landing + LANDING_MARGIN_S)
+
+    run_end = MAX_RUN_S if deadline() is None else deadline()
+    while True:
+        status = simulator.AdvanceTo(min(run_end, context.get_time() + RUN_CHUNK_S))
+        planned = deadline()
+        run_end = MAX_RUN_S if planned is None else planned
+        if progress is not None:
+            progress(context.get_time(), planned)
+        if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            break
+        if context.get_time() >= run_end - 1e-12:
+            break
     run = collect_ball_run(simulator, loop.ball, loop.ball_log, status, 0.0)
     arm = loop.arm_log.FindLog(context)
     planner = loop.planner.planner_state(loop.planner.GetMyContextFromRoot(context))

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from drake_tt.core.params import RacketParams, TableGeometry  # noqa: E402
 
@@ -96,4 +97,121 @@ def plot_traces(
     top.set_xlim(-2.2, 1.8)
     side.set_ylim(-0.1, max(0.8, max(float(t.position[:, 2].max()) for t in traces) + 0.1))
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# -- the player loop ----------------------------------------------------------------------
+
+AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")  # x, y, z
+
+
+def _truth_at(times: np.ndarray, run_time: np.ndarray, values: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(times, run_time, values[:, j]) for j in range(3)], axis=1)
+
+
+def _mark_events(ax, result, label: bool = False) -> None:
+    """The ball's bounce and the racket's contact as vertical lines."""
+    for event in result.ball.events:
+        if event.kind == "table" and (result.hit is None or event.time < result.hit.time):
+            ax.axvline(event.time, color="0.5", ls=":", lw=1, label="bounce" if label else None)
+    if result.hit is not None:
+        ax.axvline(result.hit.time, color="k", ls="--", lw=1, label="contact" if label else None)
+        freeze = result.config.freeze_s
+        ax.axvspan(result.hit.time - freeze, result.hit.time, color="0.85", alpha=0.5,
+                   label=f"freeze ({freeze * 1e3:g} ms)" if label else None)  # fmt: skip
+
+
+def plot_play(result, path: str) -> None:
+    """``drake-tt play --plot``: the estimate (±1σ) against the truth over time (position
+    error and spin), and the re-plans over time (predicted hit time and hit point, solve
+    time, which re-plans handed a new stroke to the arm)."""
+    fig, axes = plt.subplots(3, 2, figsize=(13, 10), sharex=True, constrained_layout=True)
+    (pos, spin), (hit_time, hit_point), (solve, landing) = axes
+    run = result.ball
+    names = ("x", "y", "z")
+    end = result.hit.time if result.hit is not None else run.time[-1]
+    history = [h for h in result.history if h[0] <= end]  # after the hit: no model
+    if history:
+        t = np.array([h[0] for h in history])
+        mean = np.array([h[1] for h in history])
+        std = np.array([h[2] for h in history])
+        truth_p = _truth_at(t, run.time, run.position)
+        for j, c in enumerate(AXIS_COLORS):
+            err = (mean[:, j] - truth_p[:, j]) * 1e3
+            pos.fill_between(t, -std[:, j] * 1e3, std[:, j] * 1e3, color=c, alpha=0.15, lw=0)
+            pos.plot(t, err, color=c, lw=1.2, label=f"{names[j]}: estimate − truth")
+        pos.plot([], [], color="0.6", lw=6, alpha=0.4, label="±1σ (estimate)")
+        lim = max(3.0 * result.camera.noise_m * 1e3, 2.0)
+        pos.set_ylim(-lim, lim)
+        for j, c in enumerate(AXIS_COLORS):
+            spin.fill_between(t, mean[:, 6 + j] - std[:, 6 + j], mean[:, 6 + j] + std[:, 6 + j],
+                              color=c, alpha=0.15, lw=0)  # fmt: skip
+            spin.plot(t, mean[:, 6 + j], color=c, lw=1.2, label=f"ω{names[j]} estimate ±1σ")
+        inside = run.time <= end
+        for j, c in enumerate(AXIS_COLORS):
+            spin.plot(run.time[inside], run.spin[inside, j], color=c, ls="--", lw=1.5,
+                      label=f"ω{names[j]} truth")  # fmt: skip
+        top = np.abs(run.spin[inside]).max() if inside.any() else 0.0
+        spin.set_ylim(-max(50.0, 1.5 * top), max(50.0, 1.5 * top))
+    cam = result.camera
+    camera = f"{cam.rate_hz:g} Hz, σ {cam.noise_m * 1e3:g} mm, {cam.latency_s * 1e3:g} ms latency"
+    pos.set(ylabel="position error (mm)", title=f"ball estimate − truth (camera {camera})")
+    spin.set(ylabel="spin (rad/s)", title="spin: estimate (±1σ) and truth")
+
+    replans = result.replans
+    rt = np.array([r.time for r in replans]) if replans else np.zeros(0)
+    handed = [r for r in replans if r.handed_over]
+    ht = np.array([r.time for r in handed])
+    if handed:
+        hit_time.plot(ht, [r.hit_time for r in handed], "o-", color="tab:purple", ms=4,
+                      label="planned hit time (strokes handed over)")  # fmt: skip
+        hit_time.margins(y=0.1)
+        points = np.array([r.hit_point for r in handed])
+        if result.hit is not None:  # against the actual contact, in mm
+            points = (points - result.hit.position) * 1e3
+        for j, c in enumerate(AXIS_COLORS):
+            hit_point.plot(ht, points[:, j], "o-", color=c, ms=4, label=f"planned hit {names[j]}")
+        land = np.array([r.landing for r in handed])
+        for j, c in enumerate(AXIS_COLORS[:2]):
+            landing.plot(ht, (land[:, j] - result.target[j]) * 1e3, "o-", color=c, ms=4,
+                         label=f"planned landing {names[j]} − target")  # fmt: skip
+    if result.hit is not None:
+        hit_time.axhline(result.hit.time, color="k", lw=1, alpha=0.6, label="actual contact time")
+        hit_point.axhline(0.0, color="k", lw=1, alpha=0.6, label="actual contact")
+        if handed:  # the late (converged) plans in view; the first ones may be far off
+            late = np.abs(points[len(points) // 2 :]).max()
+            hit_point.set_ylim(-min(100.0, 3 * late + 5.0), min(100.0, 3 * late + 5.0))
+    if result.landing is not None:
+        for j, c in enumerate(AXIS_COLORS[:2]):
+            err = (result.landing.position[j] - result.target[j]) * 1e3
+            landing.axhline(err, color=c, ls="--", lw=1, alpha=0.7)
+        landing.plot([], [], color="0.3", ls="--", lw=1, label="actual landing (dashed)")
+    if replans:
+        colors = ["tab:purple" if r.handed_over else "tab:orange" for r in replans]
+        width = 0.6 / result.config.replan_rate_hz
+        solve.bar(rt, [r.solve_time_s * 1e3 for r in replans], width=width, color=colors)
+        solve.set_yscale("log")
+        solve.add_artist(solve.legend(
+            handles=[Patch(color="tab:purple", label="a new stroke took effect"),
+                     Patch(color="tab:orange", label="kept the current stroke")],
+            loc="upper right", fontsize=7, framealpha=0.85))  # fmt: skip
+        solve.axhline(result.camera.period * 1e3, color="0.4", ls=":", lw=1,
+                      label=f"one camera period ({result.camera.period * 1e3:.1f} ms)")  # fmt: skip
+    hit_time.set(ylabel="planned hit time (s)", title="re-plans: the planned hit")
+    where = "planned − actual contact (mm)" if result.hit is not None else "planned (m)"
+    hit_point.set(ylabel=f"hit point: {where}", title="re-plans: the ball at the planned hit")
+    solve.set(ylabel="solve time (ms)", xlabel="time since the opponent's hit (s)",
+              title="re-plans: ball and arm programs' solve time")  # fmt: skip
+    landing.set(ylabel="landing − target (mm)", xlabel="time since the opponent's hit (s)",
+                title="re-plans: the planned landing")  # fmt: skip
+    for i, ax in enumerate(axes.flat):
+        _mark_events(ax, result, label=(i == 0))
+        for r in handed:
+            ax.axvline(r.time, color="tab:purple", lw=0.6, alpha=0.2)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=7, framealpha=0.85)
+    verdict = "returned legally" if result.ok else f"not returned: {result.message}"
+    fig.suptitle(f"drake-tt play: {verdict}; thin purple lines: a new stroke took effect")
+    fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -18,6 +18,7 @@ predicts from the estimate's time.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -30,6 +31,7 @@ from drake_tt.core import flight, physics
 from drake_tt.core import flight_kernels as kernels
 from drake_tt.core.params import Params
 from drake_tt.perception.camera import CameraConfig
+from drake_tt.perception.records import Record
 
 ESTIMATE_SIZE = 21  # [time, mean (9), std (9), bounced, detections used]
 
@@ -64,6 +66,16 @@ class BallFilter:
     used: int = 0
     rejected: int = 0
     _start: list = field(default_factory=list)
+
+    def __deepcopy__(self, memo) -> BallFilter:
+        # Drake copies the estimator's state on every update: share what never changes
+        # (the parameters and the configuration), copy the rest.
+        return BallFilter(
+            self.params, self.noise_m, self.config, self.time,
+            None if self.mean is None else self.mean.copy(),
+            None if self.covariance is None else self.covariance.copy(),
+            self.bounced, self.used, self.rejected, list(self._start),
+        )  # fmt: skip
 
     @property
     def ready(self) -> bool:
@@ -199,7 +211,10 @@ class BallFilter:
 class _EstimatorState:
     filter: BallFilter
     last_sequence: float = 0.0
-    history: list = field(default_factory=list)  # (time, mean, std) after each update
+    history: Record = field(default_factory=Record)  # (time, mean, std) after each update
+
+    def __deepcopy__(self, memo) -> _EstimatorState:  # Drake copies it every frame
+        return _EstimatorState(copy.deepcopy(self.filter), self.last_sequence, self.history)
 
 
 class BallEstimator(LeafSystem):
@@ -226,17 +241,11 @@ class BallEstimator(LeafSystem):
         detection = np.asarray(self._detection.Eval(context))
         if detection[4] <= old.last_sequence:
             return
-        f = old.filter
-        new_filter = BallFilter(
-            f.params, f.noise_m, f.config, f.time,
-            None if f.mean is None else f.mean.copy(),
-            None if f.covariance is None else f.covariance.copy(),
-            f.bounced, f.used, f.rejected, list(f._start),
-        )  # fmt: skip
+        new_filter = copy.deepcopy(old.filter)
         new_filter.add(float(detection[0]), detection[1:4])
         history = old.history
         if new_filter.ready:
-            history = [*history, (new_filter.time, new_filter.mean.copy(), new_filter.std())]
+            history = history.append((new_filter.time, new_filter.mean.copy(), new_filter.std()))
         new = _EstimatorState(new_filter, float(detection[4]), history)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
@@ -244,4 +253,4 @@ class BallEstimator(LeafSystem):
         output.SetFromVector(context.get_abstract_state(self._state).get_value().filter.vector())
 
     def history(self, context) -> list:
-        return context.get_abstract_state(self._state).get_value().history
+        return context.get_abstract_state(self._state).get_value().history.to_list()
