@@ -98,7 +98,7 @@ def plan_rally(
     if ball.hit is None:
         rally.message = ball.message
         return rally
-    arm = plan_arm(ball.hit, kinematics, q_start, arm_options)
+    arm = plan_arm(ball.hit, kinematics, q_start, arm_options, params=params)
     rally.arm = arm
     rally.timings["arm"] += arm.solve_time_s
     for volume in kinematics.cell.retries():
@@ -108,7 +108,7 @@ def plan_rally(
         rally.timings["ball"] += retry.solve_time_s
         if retry.status != SOLVED:
             continue
-        retry_arm = plan_arm(retry.hit, kinematics, q_start, arm_options)
+        retry_arm = plan_arm(retry.hit, kinematics, q_start, arm_options, params=params)
         rally.timings["arm"] += retry_arm.solve_time_s
         rally.retries += 1
         ball, arm = rally.ball, rally.arm = retry, retry_arm

@@ -37,6 +37,7 @@ from pydrake.planning import KinematicTrajectoryOptimization
 from pydrake.solvers import MathematicalProgram, SnoptSolver, Solve, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
+from drake_tt.core.params import Params
 from drake_tt.planning.arm_stroke import quadratic_cost, solve_stroke, spline_maps
 from drake_tt.planning.ball_program import RacketHit
 from drake_tt.robot.arm_check import HitTolerances, check_stroke, inverse_dynamics
@@ -211,13 +212,15 @@ def plan_arm(
     options: ArmOptions | None = None,
     start: ArmStart | None = None,
     previous: ArmPlan | None = None,
+    params: Params | None = None,
 ) -> ArmPlan:
     """Plans the stroke for ``hit`` (from the ball program) from the arm's ``start`` state
     (default: at rest at ``q_start``, or home, at t = 0) — a moving arm too, so a stroke can
     be re-planned mid-motion without a jump in q, q̇ or q̈ — ending at rest at home
     ``recovery_time`` after the hit. The trajectory runs on the ball's clock (from
     ``start.time``). ``previous``: the stroke being re-planned; its hit configuration is
-    the inverse kinematics' second start, after home."""
+    the inverse kinematics' second start, after home. ``params``: the physical parameters
+    (the blade's size for the check against the table; default: the defaults)."""
     options = options or ArmOptions()
     kinematics = kinematics or ArmKinematics()
     home, n = kinematics.home, kinematics.num_joints
@@ -289,7 +292,7 @@ def plan_arm(
     _evaluate(plan, hit, kinematics, options)
     # The verdict comes from an independent check: limits read from the URDF, forward
     # kinematics of a freshly parsed plant at the hit time.
-    check = check_stroke(trajectory, hit, kinematics, hit_tolerances(options))
+    check = check_stroke(trajectory, hit, kinematics, hit_tolerances(options), params=params)
     if method == "stroke" and check.only_torque and check.hit_ok:
         # The inverse-dynamics torque is not in the convex program; it grows with the
         # joints' accelerations, so bound those of the joints over their effort limits.
@@ -304,7 +307,9 @@ def plan_arm(
             if not retry.success:
                 break
             trajectory = _spline(retry.control_points, options, duration, t0)
-            check = check_stroke(trajectory, hit, kinematics, hit_tolerances(options))
+            check = check_stroke(
+                trajectory, hit, kinematics, hit_tolerances(options), params=params
+            )
             plan.trajectory, plan.solver_status = trajectory, retry.solver_status
             if not check.only_torque:
                 break
@@ -450,6 +455,7 @@ def check_arm_plan(
     kinematics: ArmKinematics,
     options: ArmOptions | None = None,
     q_start: np.ndarray | None = None,
+    params: Params | None = None,
 ) -> list[str]:
     """Re-checks the arm plan: the hit and every joint limit by :func:`check_stroke`, the
     start and end states, and the spline's derivatives against finite differences of q;
@@ -458,7 +464,9 @@ def check_arm_plan(
     q_start = kinematics.home if q_start is None else q_start
     traj = plan.trajectory
     # The hit and the joint limits: the independent check (URDF limits, a fresh plant).
-    problems = list(check_stroke(traj, hit, kinematics, hit_tolerances(options)).problems)
+    problems = list(
+        check_stroke(traj, hit, kinematics, hit_tolerances(options), params=params).problems
+    )
     if np.max(np.abs(traj.value(traj.start_time())[:, 0] - q_start)) > 1e-6:
         problems.append("start: not at the start configuration")
     if np.max(np.abs(traj.value(traj.end_time())[:, 0] - kinematics.home)) > 1e-6:

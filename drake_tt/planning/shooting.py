@@ -217,7 +217,7 @@ class ShootingProgram:
         self._box.evaluator().set_description("decision_bounds")
         # The ball spends at least 20 ms between the net plane and the landing.
         self.prog.AddLinearConstraint(
-            np.array([[0, 0, 0, 0, 0, 0, -1.0, 1.0]]), [0.02], [np.inf], self.z
+            self.z[7] - self.z[6], 0.02, np.inf
         ).evaluator().set_description("landing_after_net")
 
     def _add(self, name: str, fn, lower, upper) -> None:
