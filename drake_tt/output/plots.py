@@ -210,7 +210,8 @@ def plot_play(result, path: str) -> None:
             ax.axvline(r.time, color="tab:purple", lw=0.6, alpha=0.2)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7, framealpha=0.85)
+            ax.legend(loc="upper right" if ax is hit_time else "best", fontsize=7,
+                      framealpha=0.85)  # fmt: skip
     verdict = "returned legally" if result.ok else f"not returned: {result.message}"
     fig.suptitle(f"drake-tt play: {verdict}; thin purple lines: a new stroke took effect")
     fig.savefig(path, dpi=110)
