@@ -241,7 +241,7 @@ def play_json(result: PlayResult) -> dict[str, Any]:
     camera = result.camera
     hit = result.planned_hit
     landing = result.landing
-    return {  # PLAY_STAMP_PENDING
+    return stamped(PLAY_SCHEMA_VERSION, {
         "ok": result.ok,
         "message": result.message,
         "camera": {
@@ -297,12 +297,13 @@ def play_json(result: PlayResult) -> dict[str, Any]:
                 "status": r.status,
                 "hit_time": r.hit_time,
                 "landing": _list(r.landing),
+                "hit_point": _list(r.hit_point),
             }
             for r in result.replans
         ],
         "arm": arm_json(result.arm_plan),
         "wall_time_s": result.wall_time_s,
-    }  # PLAY_STAMP_PENDING
+    })  # fmt: skip
 
 
 # drake-tt evaluate -------------------------------------------------------------------
@@ -653,7 +654,8 @@ FIELDS: tuple[FieldMap, ...] = (
         "replan": ("replan.replanning",),
     }, omitted=("min_detections", "max_position_std_m")),
     FieldMap(Replan, "play", _same("replans[].", "time", "solve_time_s", "status",
-                                   "hit_time", "landing")),
+                                   "hit_time", "landing", "hit_point"),
+             omitted=("estimate_time", "bounced")),
     FieldMap(RallyPlan, "evaluate_row", {
         "ball": ("ball_status", "out_of_reach", "incoming_invalid", "ball_s"),
         "arm": ("arm", "arm_s"),
