@@ -646,6 +646,11 @@ FIELDS: tuple[FieldMap, ...] = (
                         "hit.racket_velocity"),
         "arm_plan": ("arm",),
     }, omitted=("ball", "arm_time", "arm_q")),
+    FieldMap(ArmPlan, "play", _same("arm.", "status", "message", "joint_names", "time", "q",
+             "qdot", "within_limits", "peak_joint_speed_fraction", "peak_acceleration_fraction",
+             "peak_torque_fraction", "hit_errors", "problems"),
+             omitted=("hit_time", "trajectory", "qddot", "torque", "solver_status", "q_hit",
+                      "method", "solve_time_s")),
     FieldMap(CameraConfig, "play", _same("camera.", "rate_hz", "noise_m", "latency_s",
                                          "dropout", "seed")),
     FieldMap(PlayerConfig, "play", {
