@@ -28,6 +28,8 @@ from drake_tt.app.common import UsageError
 
 log = logging.getLogger(__name__)
 
+_LIBRARY_NAMES = ("cell", "params")  # library parameters that are options of the same name
+
 COMMANDS = {
     "simulate": simulate_cmd,
     "plan": plan_cmd,
@@ -143,7 +145,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         log.debug("%s took %.3f s (exit %d)", args.command, time.perf_counter() - began, code)
         return code
     except (UsageError, ParameterError, CellError) as err:
-        print(f"drake-tt: error: {err}", file=sys.stderr)
+        message = str(err)
+        # The library names its parameter (``cell``, ``params``); here it is an option.
+        if isinstance(err, (ParameterError, CellError)) and message.startswith(_LIBRARY_NAMES):
+            message = "--" + message
+        print(f"drake-tt: error: {message}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # The reader of our output went away (`drake-tt ... | head -1`): what it read is

@@ -244,7 +244,7 @@ def load_params(path: str | Path | None) -> Params:
         return Params()
     if isinstance(path, str) and not path.strip():
         raise ParameterError(
-            f"--params: the value is empty; give a TOML file or a preset ({', '.join(presets())})"
+            f"params: the value is empty; give a TOML file or a preset ({', '.join(presets())})"
         )
     started = time.perf_counter()
     if isinstance(path, str) and path and "/" not in path and not path.endswith(".toml"):
@@ -252,23 +252,22 @@ def load_params(path: str | Path | None) -> Params:
             path = PRESET_FOLDER / f"{path}.toml"
         elif not Path(path).exists():
             raise ParameterError(
-                f"--params: {path!r} is neither a file nor a preset "
-                f"(presets: {', '.join(presets())})"
+                f"params: {path!r} is neither a file nor a preset (presets: {', '.join(presets())})"
             )
     path = Path(path)
     try:
         with path.open("rb") as f:
             data = tomllib.load(f)
     except FileNotFoundError:
-        raise ParameterError(f"--params: no such file {str(path)!r}") from None
+        raise ParameterError(f"params: no such file {str(path)!r}") from None
     except IsADirectoryError:
-        raise ParameterError(f"--params: {str(path)!r} is a directory, not a TOML file") from None
+        raise ParameterError(f"params: {str(path)!r} is a directory, not a TOML file") from None
     except UnicodeDecodeError:
-        raise ParameterError(f"--params: {str(path)!r} is not a text (TOML) file") from None
+        raise ParameterError(f"params: {str(path)!r} is not a text (TOML) file") from None
     except tomllib.TOMLDecodeError as err:
-        raise ParameterError(f"--params: {path} is not valid TOML: {err}") from None
+        raise ParameterError(f"params: {path} is not valid TOML: {err}") from None
     except OSError as err:
-        raise ParameterError(f"--params: cannot read {str(path)!r}: {err.strerror}") from None
+        raise ParameterError(f"params: cannot read {str(path)!r}: {err.strerror}") from None
     params = params_from_dict(data, source=str(path))
     log.debug("loaded parameters %s in %.1f ms", path, (time.perf_counter() - started) * 1e3)
     return params

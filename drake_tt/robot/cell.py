@@ -170,7 +170,7 @@ def cell_path(name_or_file: str) -> Path:
     path = folder / f"{name_or_file}.yaml"
     if not path.is_file():
         raise CellError(
-            f"--cell: no cell named {name_or_file!r} (shipped: {', '.join(shipped_cells())}; "
+            f"cell: no cell named {name_or_file!r} (shipped: {', '.join(shipped_cells())}; "
             "or give a .yaml file)"
         )
     return path
@@ -189,7 +189,7 @@ def load_cell(name_or_file: str | None = None) -> RobotCell:
     path = cell_path(name)
     if not path.is_file():
         what = "a directory" if path.is_dir() else "no such file"
-        raise CellError(f"--cell: {str(path)!r}: {what}")
+        raise CellError(f"cell: {str(path)!r}: {what}")
     shipped = path.resolve().parent == _shipped_folder().resolve()
     return copy.deepcopy(_load_cached(str(path.resolve()), not shipped))
 
@@ -202,7 +202,7 @@ def _shipped_folder() -> Path:
 def _load_cached(path: str, models: bool) -> RobotCell:
     from pydrake.common.yaml import yaml_load_data
 
-    where = f"--cell {path}"
+    where = f"cell {path}"
     started = time.perf_counter()
     try:
         text = Path(path).read_text()
@@ -292,7 +292,7 @@ def _field_problem(schema, data, prefix: str = "") -> str | None:
 
 def validate_cell(cell: RobotCell) -> None:
     """Raises :class:`CellError` for a cell whose fields cannot describe a robot."""
-    where = f"--cell {cell.label}"
+    where = f"cell {cell.label}"
     for key in ("arm_model", "racket_model", "table_model", "rail_model"):
         name = getattr(cell, key)
         if key == "rail_model" and not name:
@@ -354,7 +354,7 @@ def check_models(cell: RobotCell) -> None:
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
 
-    where = f"--cell {cell.label}"
+    where = f"cell {cell.label}"
     plant = MultibodyPlant(time_step=0.0)
     parser = Parser(plant)
     parser.SetAutoRenaming(True)  # two fields naming one file: the frame checks tell

@@ -299,11 +299,11 @@ def _cell_reach(source: str, name: str) -> CellReach | None:
         return None
     path = cell.model_path(cell.reach_map)
     if not path.is_file():
-        raise CellError(f"--cell {cell.label}: reach_map {cell.reach_map!r} is not a file")
+        raise CellError(f"cell {cell.label}: reach_map {cell.reach_map!r} is not a file")
     reach_map = ReachMap.load(path)
     if reach_map.models_sha256 != models_sha256(cell):
         raise CellError(
-            f"--cell {cell.label}: reach_map {cell.reach_map} was built for other models; "
+            f"cell {cell.label}: reach_map {cell.reach_map} was built for other models; "
             "rebuild it with `make reach-map`"
         )
     kinematics = ArmKinematics(cell)
@@ -313,7 +313,7 @@ def _cell_reach(source: str, name: str) -> CellReach | None:
     axis, travel, samples = np.zeros(3), (0.0, 0.0), 1
     rails = np.flatnonzero(kinematics.prismatic)
     if rails.size > 1:
-        raise CellError(f"--cell {cell.label}: a reach map takes at most one linear axis")
+        raise CellError(f"cell {cell.label}: a reach map takes at most one linear axis")
     if rails.size == 1:
         i = int(rails[0])
         q = np.zeros(kinematics.num_joints)

@@ -128,7 +128,7 @@ def build_reach_map(cell_name: str, spec: GridSpec = GridSpec(), workers: int = 
     """Builds the map of a fixed-base cell's arm by inverse kinematics at every node."""
     cell = load_cell(cell_name)
     if cell.has_rail:
-        raise CellError(f"--cell {cell.label}: build the map on the arm's fixed-base cell")
+        raise CellError(f"cell {cell.label}: build the map on the arm's fixed-base cell")
     r_axis, h_axis, beta_axis, el_axis = spec.axes()
     jobs = [(cell_name, r_axis, h_axis, b, e) for b in beta_axis for e in el_axis]
     started = time.perf_counter()

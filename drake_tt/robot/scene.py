@@ -149,12 +149,10 @@ class ArmKinematics:
         joints = [plant.get_joint(i) for instance in robot for i in plant.GetJointIndices(instance)]
         joints = [j for j in joints if j.num_positions() == 1]
         if sum(j.num_positions() for j in joints) != plant.num_positions():
-            raise CellError(f"--cell {cell.label}: only the robot may have joints in the plant")
+            raise CellError(f"cell {cell.label}: only the robot may have joints in the plant")
         joints.sort(key=lambda j: j.position_start())
         if [j.position_start() for j in joints] != list(range(len(joints))):
-            raise CellError(
-                f"--cell {cell.label}: the robot's joints are not the plant's positions"
-            )
+            raise CellError(f"cell {cell.label}: the robot's joints are not the plant's positions")
         self.joint_names = [j.name() for j in joints]
         self.num_joints = len(joints)
         self.position_lower = np.array([j.position_lower_limits()[0] for j in joints])
@@ -169,14 +167,14 @@ class ArmKinematics:
                 order.append(actuator.joint().name())
         missing = [n for n in self.joint_names if n not in effort]
         if missing:
-            raise CellError(f"--cell {cell.label}: joints without an actuator: {missing}")
+            raise CellError(f"cell {cell.label}: joints without an actuator: {missing}")
         if order != self.joint_names:
             # The closed loop feeds the plant's whole actuation port in joint order.
-            raise CellError(f"--cell {cell.label}: actuators {order} not in joint order")
+            raise CellError(f"cell {cell.label}: actuators {order} not in joint order")
         self.effort_limit = np.array([effort[n] for n in self.joint_names])
         if len(cell.home_q) != self.num_joints:
             raise CellError(
-                f"--cell {cell.label}: home_q has {len(cell.home_q)} angles for "
+                f"cell {cell.label}: home_q has {len(cell.home_q)} angles for "
                 f"{self.num_joints} joints ({', '.join(self.joint_names)})"
             )
         self.home = cell.home
