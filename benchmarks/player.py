@@ -23,9 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.run import REAL_SHOT_FLIGHT_TIME, REAL_SHOT_TARGET, load_real_shots, machine
+from benchmarks.common import machine
+from benchmarks.run import REAL_SHOT_FLIGHT_TIME, REAL_SHOT_TARGET, load_real_shots
 from drake_tt.core.params import Params
 from drake_tt.evaluation.scenarios import SPIN_EXPERIMENT_BALL, SPIN_EXPERIMENT_TARGET
+from drake_tt.planning.ball_program import BallRequest
 
 RESULTS = Path(__file__).resolve().parent / "results"
 NOISES_MM = (0.0, 1.0, 3.0, 5.0, 10.0)
@@ -42,9 +44,8 @@ def _play_job(job):
 
     state, target, flight_time, noise_mm, replanning, seed = job
     camera = CameraConfig(noise_m=noise_mm * 1e-3, seed=seed)
-    result = play(
-        state, target, flight_time, Params(), camera=camera, config=PlayerConfig(replan=replanning)
-    )
+    request = BallRequest(state, target, flight_time)
+    result = play(request, Params(), camera=camera, config=PlayerConfig(replan=replanning))
     return {
         "ok": result.ok,
         "message": result.message,
@@ -65,12 +66,12 @@ def _play_job(job):
 
 def _playable(states) -> list[int]:
     """Indices of the shots the perfect-information planner (kr6) finds playable."""
-    from drake_tt.planning.ball_program import BallRequest, PlannerOptions, plan_ball
+    from drake_tt.planning.ball_program import PlannerOptions, plan_ball
 
     params, options, keep = Params(), PlannerOptions(), []
     for i, state in enumerate(states):
         plan = plan_ball(
-            BallRequest(state, REAL_SHOT_TARGET, REAL_SHOT_FLIGHT_TIME), params, options
+            BallRequest(state, REAL_SHOT_TARGET, REAL_SHOT_FLIGHT_TIME), params, options=options
         )
         if plan.hit is not None and not plan.out_of_reach:
             keep.append(i)

@@ -98,7 +98,7 @@ def speed(requests, params, cell: str = "kr6", solvers=("snopt", "ipopt")) -> di
     # timed on its own as first_plan_s): one plan of another ball before the clock runs.
     from drake_tt.evaluation.scenarios import TOPSPIN
 
-    warm_up = plan_ball(TOPSPIN.request(), params, PlannerOptions.for_cell(kinematics.cell))
+    warm_up = plan_ball(TOPSPIN.request(), params, options=PlannerOptions.for_cell(kinematics.cell))
     plan_arm(warm_up.hit, kinematics)
     out = {}
     for solver in solvers:
@@ -109,13 +109,13 @@ def speed(requests, params, cell: str = "kr6", solvers=("snopt", "ipopt")) -> di
         arm_solved = arm_warm_solved = 0
         arm_calls = []
         for request in requests:
-            plan = plan_ball(request, params, options)
+            plan = plan_ball(request, params, options=options)
             ball_cold.append(plan.solve_time_s)
             solved.append(plan.status == "solved")
             updated = BallRequest(
                 request.initial_state + UPDATE, request.target, request.flight_time
             )
-            warm = plan_ball(updated, params, options, warm_start=plan)
+            warm = plan_ball(updated, params, options=options, warm_start=plan)
             ball_warm.append(warm.solve_time_s)
             if plan.hit is not None:
                 v = verify_ball_plan(plan, params)
@@ -217,12 +217,12 @@ def _scaling_job(args):
     else:
         options = PlannerOptions(formulation="report", report_knots=size)
         knots = 4 * (size + 1)
-    plan_ball(requests[0], params, PlannerOptions())  # load the solvers' libraries first
+    plan_ball(requests[0], params, options=PlannerOptions())  # load the solvers' libraries first
     before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    times = [plan_ball(r, params, options).solve_time_s for r in requests]
+    times = [plan_ball(r, params, options=options).solve_time_s for r in requests]
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     tracemalloc.start()
-    plan_ball(requests[0], params, options)
+    plan_ball(requests[0], params, options=options)
     python_peak_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
     return {

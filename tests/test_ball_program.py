@@ -34,7 +34,10 @@ NO_SPIN = Scenario(
 def test_backspin_meets_an_open_face_and_topspin_a_closed_one(params, solver):
     """Report §IV-B, Figs. 8-10: same ball, same target, same flight time."""
     options = PlannerOptions(solver=solver)
-    plans = {s.name: plan_ball(s.request(), params, options) for s in (TOPSPIN, NO_SPIN, BACKSPIN)}
+    plans = {
+        s.name: plan_ball(s.request(), params, options=options)
+        for s in (TOPSPIN, NO_SPIN, BACKSPIN)
+    }
     assert all(p.status == SOLVED for p in plans.values()), {k: p.message for k, p in plans.items()}
     elevation = {k: np.degrees(p.hit.elevation) for k, p in plans.items()}
     assert elevation["topspin"] < 0.0 < elevation["backspin"], elevation  # closed vs open
@@ -125,7 +128,7 @@ def test_the_reports_literal_cost_lands_off_target(params):
         np.array([1.5, 0.5, 0.25, -4.0, 0.0, 3.0, 0, 0, 0]), np.array([1.2, -0.5]), 0.4
     )
     ours = plan_ball(request, params)
-    literal = plan_ball(request, params, PlannerOptions(cost="report"))
+    literal = plan_ball(request, params, options=PlannerOptions(cost="report"))
     assert ours.status == SOLVED
     assert literal.status == NEAREST_FEASIBLE and literal.landing_error_m > 0.1
     assert check_plan(literal, params) == []
@@ -256,7 +259,9 @@ def test_report_formulation_counts_its_evaluations(params, solver, monkeypatch):
         self.prog.AddVisualizationCallback(calls.append, self.prog.decision_variables())
 
     monkeypatch.setattr(report_program.ReportProgram, "__init__", with_callback)
-    plan = plan_ball(TOPSPIN.request(), params, PlannerOptions(formulation="report", solver=solver))
+    plan = plan_ball(
+        TOPSPIN.request(), params, options=PlannerOptions(formulation="report", solver=solver)
+    )
     assert plan.status == SOLVED, plan.message
     assert plan.evaluations > 0
     # SNOPT: the same count; IPOPT evaluates the constraints once more than the callback.
@@ -378,7 +383,7 @@ def test_one_rk4_step_per_phase_plans_and_matches_the_reference(params):
 
     options = PlannerOptions(hit_steps=1, net_steps=1, landing_steps=1)
     request = TOPSPIN.request()
-    plan = plan_ball(request, params, options)
+    plan = plan_ball(request, params, options=options)
     assert plan.status in (SOLVED, NEAREST_FEASIBLE), plan.message
     assert check_plan(plan, params) == []
     program = ShootingProgram(

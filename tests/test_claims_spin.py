@@ -36,10 +36,13 @@ def documented_defaults(path: Path, after: str) -> dict:
 
 @pytest.mark.parametrize(
     "path, heading",
-    [(ROOT / "README.md", "### Parameters"), (ROOT / "drake_tt/core/params.py", "TOML layout")],
+    [
+        (ROOT / "docs/physics.md", "## Parameters"),
+        (ROOT / "drake_tt/core/params.py", "TOML layout"),
+    ],
 )
 def test_documented_parameter_table_is_the_default(path, heading):
-    """README.md and params.py print the defaults every figure was made with."""
+    """The docs and params.py print the defaults every figure was made with."""
     documented = documented_defaults(path, heading)
     actual = params_to_dict(Params())
     assert documented["gravity"] == actual["gravity"]
@@ -53,7 +56,9 @@ def test_sidespin_deflection_is_the_analytic_circle_of_the_documented_k_m():
     """Without drag, spin about +z turns the horizontal velocity at the rate Ω = k_M ω_z (the
     documented k_M) and leaves the vertical motion a parabola: a ball thrown along −x at
     speed u is at y = −(u/Ω)(1 − cos Ωt), x = x₀ − (u/Ω) sin Ωt."""
-    k_m = documented_defaults(ROOT / "README.md", "### Parameters")["ball"]["magnus_coefficient"]
+    k_m = documented_defaults(ROOT / "docs/physics.md", "## Parameters")["ball"][
+        "magnus_coefficient"
+    ]
     p = Params()
     params = dataclasses.replace(p, ball=dataclasses.replace(p.ball, drag_coefficient=0.0))
     u, spin_z, duration = 5.0, 150.0, 0.45

@@ -175,7 +175,9 @@ def test_noise_classifies_the_incoming_ball_as_without_it():
     options = PlannerOptions.for_cell(kinematics.cell)
     balls = {}
     for shot in load_shots("rallies", 40, SEED):  # ball plans only: cheap
-        plan = plan_ball(BallRequest(shot.state, np.array([0.9, 0.0]), 0.45), params, options)
+        plan = plan_ball(
+            BallRequest(shot.state, np.array([0.9, 0.0]), 0.45), params, options=options
+        )
         kind = "away" if plan.out_of_reach else "invalid" if plan.hit is None else "ok"
         balls.setdefault(kind, shot)
     assert {"invalid", "away"} <= set(balls)  # the sample holds both kinds

@@ -78,7 +78,7 @@ def _arm(joints: int = 6) -> ArmPlan:
 @pytest.fixture(scope="module")
 def results():
     params = Params()
-    plan = plan_ball(TOPSPIN.request(), params, PlannerOptions.for_cell(load_cell("kr6")))
+    plan = plan_ball(TOPSPIN.request(), params, options=PlannerOptions.for_cell(load_cell("kr6")))
     assert plan.hit is not None, plan.message
     verification = verify_ball_plan(plan, params)
     run = verification.run

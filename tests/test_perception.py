@@ -134,8 +134,7 @@ def test_without_noise_the_loop_reproduces_the_perfect_information_plan():
     params = Params()
     request = TOPSPIN.request()
     camera = CameraConfig(noise_m=0.0, dropout=0.0)
-    result = play(request.initial_state, request.target, request.flight_time, params,
-                  camera=camera)  # fmt: skip
+    result = play(request, params, camera=camera)
     reference = plan_ball(request, params)
     hit = result.planned_hit
     # Measured: hit 0.2 µs, 16 µm and 0.024° from the reference, landing 0.11 mm from
@@ -157,7 +156,7 @@ def test_the_report_spin_result_survives_estimation():
     faces = {}
     for scenario in (TOPSPIN, BACKSPIN):
         r = scenario.request()
-        result = play(r.initial_state, r.target, r.flight_time, params)
+        result = play(r, params)
         assert result.ok, result.message
         assert result.spin_error_at_hit < 0.15
         assert not _replans_in_the_freeze_window(result)

@@ -17,6 +17,7 @@ from drake_tt.control.player import play
 from drake_tt.core.params import Params
 from drake_tt.perception.camera import BallCamera, CameraConfig, CameraConfigError
 from drake_tt.perception.estimator import BallEstimator
+from drake_tt.planning.ball_program import BallRequest
 
 BALL = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5"]
 LOB_STATE = np.array([1.2, 0.1, 0.3, -4.5, 0.0, 1.5, 0.0, 0.0, 0.0])
@@ -26,7 +27,7 @@ def test_a_lob_landing_late_is_played_until_its_planned_landing():
     """Asked for 2 s of flight, the planner's best lob lands ~1.8 s after a hit at
     ~0.88 s: 2.7 s into the run, after the loop's former fixed 2.5 s end."""
     camera = CameraConfig(noise_m=0.0, dropout=0.0)
-    result = play(LOB_STATE, np.array([0.9, -0.3]), 2.0, Params(), camera=camera)
+    result = play(BallRequest(LOB_STATE, np.array([0.9, -0.3]), 2.0), Params(), camera=camera)
     assert result.hit is not None and result.landing is not None, result.message
     assert result.landing.time > 2.5
     assert result.ok, result.message

@@ -173,7 +173,7 @@ def test_the_low_ball_passes_the_over_table_volume_where_a_blade_would_be_in_the
 def test_plans_over_the_table_keep_the_blade_out_of_the_table_top(over_table_options, formulation):
     params = Params()
     options = dataclasses.replace(over_table_options, formulation=formulation)
-    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), params, options)
+    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), params, options=options)
     if plan.status == FAILED:  # an honest failure names the blade
         assert "blade_above_table" in plan.message, plan.message
         return
@@ -191,13 +191,15 @@ def test_an_impossible_clearance_fails_naming_the_blade(over_table_options, form
     """20 cm between the blade and the table cannot be had in a volume at most 10 cm high
     over the table: an honest failure."""
     options = dataclasses.replace(over_table_options, formulation=formulation, table_clearance=0.2)
-    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), Params(), options)
+    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), Params(), options=options)
     assert plan.status == FAILED and "blade_above_table" in plan.message, plan.message
 
 
 def test_both_checks_fail_a_ball_plan_with_the_blade_in_the_table(over_table_options):
     params = Params()
-    plan = plan_ball(BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), params, over_table_options)
+    plan = plan_ball(
+        BallRequest(LOW_BALL, np.array([0.9, -0.3]), 0.45), params, options=over_table_options
+    )
     assert plan.hit is not None, plan.message
     hit = plan.hit
     sunk = hit.racket_position - [0.0, 0.0, 0.04]  # 4 cm lower, still over the table
@@ -217,7 +219,9 @@ def test_a_half_metre_blade_stays_out_of_the_table_top():
     params = dataclasses.replace(base, racket=dataclasses.replace(base.racket, radius=0.5))
     for scenario in (TOPSPIN, *STANDARD[:3]):
         for formulation in ("shooting", "report"):
-            plan = plan_ball(scenario.request(), params, PlannerOptions(formulation=formulation))
+            plan = plan_ball(
+                scenario.request(), params, options=PlannerOptions(formulation=formulation)
+            )
             if plan.status == FAILED:
                 assert "blade_above_table" in plan.message, plan.message
                 continue

@@ -88,11 +88,6 @@ def test_the_map_agrees_with_the_arm_programs_inverse_kinematics():
 SAFE_MARGIN_M = PlannerOptions().reach_margin
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="hit_configuration's seven IK starts miss hits the map rightly calls reachable "
-    "(about 1 in 300); more restarts in drake_tt/planning/arm_program.py fix it",
-)
 @pytest.mark.parametrize(
     "cell, half_width, count, seed",
     [(FIXED, 0.75, 1000, 1), (RAIL, 1.7, 400, 5)],
@@ -140,8 +135,9 @@ def test_a_rail_margin_is_the_fixed_arms_at_the_best_carriage_position():
 
 
 def test_the_ball_program_keeps_its_hit_inside_the_arms_reach():
-    """The report's own scenario: without the map the fixed cell's hit is one the arm
-    cannot play; with it the hit keeps the margin and the arm's IK finds it."""
+    """The report's own scenario: without the map the fixed cell's hit lies outside the
+    margin the map asks for (at the edge of the arm's reach); with it the hit keeps the
+    margin and the arm's IK finds it."""
     params = Params()
     from drake_tt.planning.ball_program import BallRequest
 
@@ -149,10 +145,11 @@ def test_the_ball_program_keeps_its_hit_inside_the_arms_reach():
         np.array([1.5, 0.5, 0.25, -4.0, 0.0, 3.0, 0.0, 0.0, 0.0]), np.array([1.2, -0.5]), 0.4
     )
     kinematics = ArmKinematics(FIXED)
-    blind = plan_ball(request, params, PlannerOptions.for_cell(FIXED, reach=None))
+    blind = plan_ball(request, params, options=PlannerOptions.for_cell(FIXED, reach=None))
     assert blind.status == "solved"
-    assert hit_configuration(kinematics, blind.hit) is None
-    aware = plan_ball(request, params, PlannerOptions.for_cell(FIXED))
+    h = blind.hit
+    assert cell_reach(FIXED).margin(h.racket_position, h.elevation, h.azimuth)[0] < 0.02 - 1e-3
+    aware = plan_ball(request, params, options=PlannerOptions.for_cell(FIXED))
     assert aware.hit is not None and not aware.out_of_reach
     hit = aware.hit
     margin = cell_reach(FIXED).margin(hit.racket_position, hit.elevation, hit.azimuth)[0]

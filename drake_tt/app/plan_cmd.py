@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if not args.no_arm:
         return _run_with_arm(args, request, params, options, cell)
-    plan = plan_ball(request, params, options)
+    plan = plan_ball(request, params, options=options)
     verification = verify_ball_plan(plan, params) if plan.hit is not None else None
     if args.json:
         from drake_tt.output.serialize import ball_plan_json
@@ -148,7 +148,7 @@ def _run_with_arm(args, request, params, options, cell) -> int:
 
     viewing = bool(args.html or args.meshcat)
     rally = plan_rally(
-        request, params, options, kinematics=ArmKinematics(cell), closed_loop=not viewing
+        request, params, options=options, kinematics=ArmKinematics(cell), closed_loop=not viewing
     )
     meshcat = None
     if viewing and rally.status == RallyStatus.NOT_SIMULATED:

@@ -151,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
     from drake_tt.control.player import PlayerConfig, PlayerConfigError, play
     from drake_tt.core.params import load_params
     from drake_tt.perception.camera import CameraConfig, CameraConfigError
+    from drake_tt.planning.ball_program import BallRequest
 
     params = load_params(args.params)
     state = common.checked_ball_state(args, params)
@@ -167,8 +168,8 @@ def run(args: argparse.Namespace) -> int:
         raise _flag_error(err) from None
     cell = load_cell(args.cell)
     with _Progress(disabled=args.no_progress) as progress:
-        result = play(state, args.target, args.time, params, cell, camera, config,
-                      progress=progress.update)  # fmt: skip
+        request = BallRequest(state, args.target, args.time)
+        result = play(request, params, cell, camera, config, progress=progress.update)
     if args.plot:
         from drake_tt.output.plots import plot_play
 

@@ -197,7 +197,7 @@ class BallPlanner(LeafSystem):
         for volume in volumes:
             options = self.options if volume is None else replace(self.options, workspace=volume)
             ball = plan_ball(
-                request, self.params, options, warm_start=warm if volume is None else None
+                request, self.params, options=options, warm_start=warm if volume is None else None
             )
             if record is None:
                 record = Replan(t, 0.0, str(ball.status), estimate_time=t_est, bounced=bounced)
@@ -206,7 +206,7 @@ class BallPlanner(LeafSystem):
             hit = replace(ball.hit, time=ball.hit.time + t_est)
             arm = plan_arm(
                 hit, self.kinematics, options=self.arm_options, start=start,
-                previous=old.arm_plan,
+                previous=old.arm_plan, params=self.params,
             )  # fmt: skip
             if arm.status == ARM_SOLVED:
                 record.status = str(ball.status)
@@ -328,23 +328,31 @@ class PlayResult:
 
 
 def play(
-    initial_state: np.ndarray,
-    target: np.ndarray,
-    flight_time: float,
-    params: Params,
-    cell: RobotCell | None = None,
+    request: BallRequest,
+    params: Params | None = None,
+    cell: RobotCell | str | None = None,
     camera: CameraConfig | None = None,
     config: PlayerConfig | None = None,
     filter_config: FilterConfig | None = None,
     end_time: float | None = None,
     progress: Callable[[float, float | None], None] | None = None,
 ) -> PlayResult:
-    """Builds the player, runs it from the ball's true ``initial_state`` (the arm at home,
-    at rest) and judges it. The run ends when the ball's run ends (floor, net, rest), or
+    """Plays ``request`` (the ball's true initial state, the target and the flight time)
+    with the player loop: builds the player, runs it from the true state (the arm at
+    home, at rest) and judges it. ``params``: the physical parameters (default: the
+    defaults); ``cell``: the robot cell (a :class:`RobotCell`, or a name or file;
+    default ``kr6``); ``camera``, ``config``, ``filter_config``: the camera, the planner
+    and the estimator (defaults: :class:`CameraConfig`, :class:`PlayerConfig`,
+    :class:`FilterConfig`). The run ends when the ball's run ends (floor, net, rest), or
     at ``end_time`` if given, else :data:`LANDING_MARGIN_S` after the planned landing of
     the stroke being played (at most :data:`MAX_RUN_S`). ``progress(t, end)`` is called
     every :data:`RUN_CHUNK_S` of simulated time with the run's end as now planned (None
     before the first stroke)."""
+    if request.bounced:
+        raise ValueError("request: the player plays a ball from before its bounce (bounced=False)")
+    initial_state, target, flight_time = request.initial_state, request.target, request.flight_time
+    params = Params() if params is None else params
+    cell = load_cell(cell) if isinstance(cell, str) else cell
     if end_time is not None and not (math.isfinite(end_time) and 0.0 < end_time <= MAX_RUN_S):
         raise ValueError(f"end_time must be in (0, {MAX_RUN_S:g}] s, got {end_time}")
     started = time.perf_counter()

@@ -21,6 +21,7 @@ from drake_tt.planning.ball_program import (
     PlannerOptions,
     plan_ball,
 )
+from drake_tt.robot.cell import RobotCell, load_cell
 from drake_tt.robot.scene import ArmKinematics
 
 
@@ -78,7 +79,8 @@ class RallyPlan:
 
 def plan_rally(
     request: BallRequest,
-    params: Params,
+    params: Params | None = None,
+    cell: RobotCell | str | None = None,
     options: PlannerOptions | None = None,
     arm_options: ArmOptions | None = None,
     kinematics: ArmKinematics | None = None,
@@ -87,13 +89,22 @@ def plan_rally(
 ) -> RallyPlan:
     """Plans the hit, the stroke, and checks both in the closed-loop simulation.
 
+    ``params``: the physical parameters (default: the defaults); ``cell``: the robot cell
+    (a :class:`RobotCell`, or a name or file; default ``kr6``) — or ``kinematics``, the
+    cell's plant already built (reused across calls; its cell is then the cell);
+    ``options``: the ball program's settings (default: the cell's bounds).
+
     A ball the arm cannot reach is reported, not attempted. When the arm cannot play the
     planned hit, the ball is re-planned with the hit kept away from the edges of the
     arm's reach (the cell's ``retry_volumes``); a stroke still outside the arm's limits is
     reported and not simulated."""
-    kinematics = kinematics or ArmKinematics()
+    params = Params() if params is None else params
+    if kinematics is None:
+        kinematics = ArmKinematics(load_cell(cell) if isinstance(cell, str) else cell)
+    elif cell is not None:
+        raise ValueError("cell and kinematics: give one (kinematics carries its cell)")
     options = options or PlannerOptions.for_cell(kinematics.cell)
-    ball = plan_ball(request, params, options)
+    ball = plan_ball(request, params, options=options)
     rally = RallyPlan(ball=ball, timings={"ball": ball.solve_time_s, "arm": 0.0})
     if ball.hit is None:
         rally.message = ball.message
@@ -104,7 +115,7 @@ def plan_rally(
     for volume in kinematics.cell.retries():
         if arm.status == ARM_SOLVED:
             break
-        retry = plan_ball(request, params, replace(options, workspace=volume))
+        retry = plan_ball(request, params, options=replace(options, workspace=volume))
         rally.timings["ball"] += retry.solve_time_s
         if retry.status != SOLVED:
             continue

@@ -112,10 +112,10 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
         from drake_tt.perception.camera import CameraConfig
 
         request = BallRequest(state, target, flight_time)
-        ball = plan_ball(request, params, PlannerOptions.for_cell(kinematics.cell))
+        ball = plan_ball(request, params, options=PlannerOptions.for_cell(kinematics.cell))
         result = None
         if ball.hit is not None and not ball.out_of_reach:
-            result = play(state, target, flight_time, params, kinematics.cell,
+            result = play(request, params, kinematics.cell,
                           camera=CameraConfig(noise_m=noise_m, seed=seed))  # fmt: skip
         return shot_played_json(ball, result, time.perf_counter() - started)
     from drake_tt.control.rally import plan_rally

@@ -38,7 +38,7 @@ def run_spin_experiment(
         rally = plan_rally(
             scenario.request(),
             params,
-            PlannerOptions.for_cell(kinematics.cell, solver=solver),
+            options=PlannerOptions.for_cell(kinematics.cell, solver=solver),
             kinematics=kinematics,
         )
         print(

@@ -160,7 +160,15 @@ def hit_configuration(
     plant = kinematics.plant
     rng = np.random.default_rng(0)
     home, n = nominal_configuration(kinematics, hit), kinematics.num_joints
-    seeds = [home, *seeds] + [home + rng.normal(0, 0.5, n) for _ in range(6)]
+    # Six starts near the nominal pose and twelve farther out: with the first seven
+    # alone, about 1 in 300 hits the reach map rightly calls reachable was missed (local
+    # minima), none in 4,600 with all nineteen (tests/test_reach.py). Only a hit the arm
+    # cannot play pays for all of them (~0.2 s instead of ~0.06 s).
+    seeds = (
+        [home, *seeds]
+        + [home + rng.normal(0, 0.5, n) for _ in range(6)]
+        + [home + rng.normal(0, 1.0, n) for _ in range(12)]
+    )
     for q0 in seeds:
         ik = InverseKinematics(plant, with_joint_limits=True)
         ik.AddPositionConstraint(

@@ -30,6 +30,7 @@ towards the world origin, is available as ``cost="report"`` for comparison).
 from __future__ import annotations
 
 import functools
+import sys
 import threading
 import time
 
@@ -62,6 +63,7 @@ from drake_tt.planning.ball_types import (  # noqa: F401 (re-exported: the publi
 )
 from drake_tt.planning.shooting import ShootingProgram, shooting_plan
 from drake_tt.planning.solvers import make_solver, solver_status
+from drake_tt.robot.cell import RobotCell, load_cell
 from drake_tt.sim.incoming import IncomingBall, InfeasibleRequest, predict_incoming
 
 
@@ -82,23 +84,51 @@ def out_of_reach(incoming: IncomingBall, params: Params, options: PlannerOptions
 
 def plan_ball(
     request: BallRequest,
-    params: Params,
+    params: Params | None = None,
+    cell: RobotCell | str | None = None,
     options: PlannerOptions | None = None,
     warm_start: BallPlan | None = None,
 ) -> BallPlan:
     """Plans the racket's hit for ``request``; never raises for an impossible request —
     the plan's status and message say what happened.
 
+    ``params``: the physical parameters (default: the defaults, :class:`Params`);
+    ``cell``: the robot cell (a :class:`RobotCell` or a name or file for
+    :func:`~drake_tt.robot.cell.load_cell`; default ``kr6``), whose hitting volume, racket
+    speed and reachability map bound the hit — or ``options`` for every setting of the
+    program (both at once is an error: options carry the cell's bounds); ``warm_start``: a
+    previous plan of a nearby request.
+
     The solve runs with numpy's BLAS on one thread: its matrices are small, and on a
     2-core machine BLAS threads competing with the solver made the report formulation
     6-8x slower (measured)."""
+    params = Params() if params is None else params
+    options = resolve_options(cell, options)
     with _blas_controller().limit(limits=1, user_api="blas"):
         return _plan_ball(request, params, options, warm_start)
 
 
-@functools.lru_cache(maxsize=1)
+def resolve_options(
+    cell: RobotCell | str | None, options: PlannerOptions | None
+) -> PlannerOptions | None:
+    """The program's options for ``cell`` (a cell, a name or file, None for kr6) or the
+    given ``options``; both at once is an error."""
+    if cell is None:
+        return options
+    if options is not None:
+        raise ValueError("cell and options: give one (PlannerOptions.for_cell(cell, ...))")
+    return PlannerOptions.for_cell(load_cell(cell) if isinstance(cell, str) else cell)
+
+
 def _blas_controller() -> ThreadpoolController:
-    """Inspects the loaded libraries once (threadpool_limits would on every call, ~0.6 ms)."""
+    """The loaded BLAS libraries, inspected again only when SciPy, which brings its own
+    OpenBLAS, has been imported since (threadpool_limits would inspect them on every call,
+    ~0.6 ms)."""
+    return _controller_for("scipy.linalg" in sys.modules)
+
+
+@functools.lru_cache(maxsize=2)
+def _controller_for(scipy_loaded: bool) -> ThreadpoolController:
     return ThreadpoolController()
 
 
