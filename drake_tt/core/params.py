@@ -237,7 +237,7 @@ def presets() -> list[str]:
     return sorted(p.stem for p in PRESET_FOLDER.glob("*.toml"))
 
 
-def load_params(path: str | Path | None) -> Params:
+def load_params(path: str | Path | None = None) -> Params:
     """Loads a TOML parameter file or a preset by name (``"long_pips"``, see
     :func:`presets`); ``None`` gives the defaults (the ``inverted`` preset's racket)."""
     if path is None:

@@ -123,8 +123,8 @@ def resolving_max_step(
 
 def simulate_ball(
     initial_state: np.ndarray,
-    params: Params,
-    duration: float,
+    params: Params | None = None,
+    duration: float = 2.0,
     racket: RacketState | None = None,
     sample_rate: float = 1000.0,
     accuracy: float = DEFAULT_ACCURACY,
@@ -139,12 +139,15 @@ def simulate_ball(
     and moving into it is struck at once. A ball inside the table, the net, the floor or
     the blade is refused (``ValueError``).
 
+    ``params``: the physical parameters (default: the defaults, :class:`Params`).
     ``racket``, when given, moves at its constant velocity (:class:`ConstantVelocityRacket`).
     ``sample_rate`` (Hz) sets the trajectory's sampling; events are exact regardless.
     ``max_step`` defaults to :func:`resolving_max_step`.
     """
     import time as _time
 
+    params = Params() if params is None else params
+    initial_state = np.asarray(initial_state, dtype=float)
     validate_initial_state(initial_state, params)
     validate_sampling(duration, sample_rate)
     racket_speed = 0.0
