@@ -10,7 +10,7 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
-# The gallery's figures (README.md, "Gallery"), held to about 5 % of their printed values.
+# The gallery's figures (docs/gallery.md), held to about 5 % of their printed values.
 DOCUMENTED = 0.05
 
 
@@ -42,7 +42,7 @@ def test_fig5_sidespin_curves_left(tmp_path):
     out = run_example("fig5_sidespin.py", tmp_path, "--quick")
     data = json.loads((tmp_path / "fig5_sidespin.json").read_text())
     assert data["final_y_spin_m"] < -0.01 and abs(data["final_y_plain_m"]) < 1e-9
-    # README: 5.7 cm after 0.45 s with omega_z = 150 rad/s.
+    # docs/gallery.md: 5.7 cm after 0.45 s with omega_z = 150 rad/s.
     assert -data["deflection_m"] == pytest.approx(0.057, rel=DOCUMENTED)
     assert "to the left" in out and (tmp_path / "fig5_sidespin.png").stat().st_size > 20_000
 
@@ -52,7 +52,7 @@ def test_fig6_backspin_lob_reverses_at_the_bounce(tmp_path):
     data = json.loads((tmp_path / "fig6_backspin_lob.json").read_text())
     assert data["vx_before_m_s"] < 0 < data["vx_after_m_s"]
     assert data["peak_heights_m"][1] < data["peak_heights_m"][0]
-    # README: v_x -1.04 -> +0.42 m/s; bounces 53 -> 37 -> 27 cm.
+    # docs/gallery.md: v_x -1.04 -> +0.42 m/s; bounces 53 -> 37 -> 27 cm.
     assert data["vx_before_m_s"] == pytest.approx(-1.04, rel=DOCUMENTED)
     assert data["vx_after_m_s"] == pytest.approx(0.42, rel=DOCUMENTED)
     assert data["peak_heights_m"] == pytest.approx([0.53, 0.37, 0.27], rel=DOCUMENTED)
@@ -63,9 +63,9 @@ def test_fig7_vertical_racket_up_and_down(tmp_path):
     run_example("fig7_vertical_racket.py", tmp_path, "--quick")
     data = json.loads((tmp_path / "fig7_vertical_racket.json").read_text())
     assert data["topspin"]["vz_after_m_s"] > 0 > data["backspin"]["vz_after_m_s"]
-    # README: topspin leaves upwards (v_z +1.76 m/s), backspin downwards (-2.27 m/s).
-    assert data["topspin"]["vz_after_m_s"] == pytest.approx(1.76, rel=DOCUMENTED)
-    assert data["backspin"]["vz_after_m_s"] == pytest.approx(-2.27, rel=DOCUMENTED)
+    # docs/gallery.md: topspin leaves upwards (v_z +1.81 m/s), backspin downwards (-2.32 m/s).
+    assert data["topspin"]["vz_after_m_s"] == pytest.approx(1.81, rel=DOCUMENTED)
+    assert data["backspin"]["vz_after_m_s"] == pytest.approx(-2.32, rel=DOCUMENTED)
     assert (tmp_path / "fig7_vertical_racket.png").exists()
 
 
@@ -95,7 +95,7 @@ def test_fig8_10_spin_returns(tmp_path):
     rows = {r["scenario"]: r for r in json.loads((tmp_path / "demo.json").read_text())["rows"]}
     top, back = rows["topspin"], rows["backspin"]
     assert top["closed_loop_elevation_deg"] < 0 < back["closed_loop_elevation_deg"]
-    # README: topspin met with a closed face (-1.0 deg), backspin with an open one (+27.7
+    # docs/gallery.md: topspin met with a closed face (-1.0 deg), backspin with an open one (+27.7
     # deg); the demo table: 0.2 / 0.8 mm to the target, 0.2 / 0.4 mm to the plan.
     assert top["closed_loop_elevation_deg"] == pytest.approx(-1.0, abs=0.5)
     assert back["closed_loop_elevation_deg"] == pytest.approx(27.7, rel=DOCUMENTED)
@@ -113,7 +113,7 @@ def test_spin_sweep_is_monotonic(tmp_path, quick):
     data = json.loads((tmp_path / "spin_sweep.json").read_text())
     assert data["monotonic"] and all(s == "solved" for s in data["status"])
     assert len(data["spin_rad_s"]) >= 5 and (tmp_path / "spin_sweep.png").exists()
-    # README: from +37 deg (heavy backspin, 250 rad/s) to -7 deg (heavy topspin).
+    # docs/gallery.md: from +37 deg (heavy backspin, 250 rad/s) to -7 deg (heavy topspin).
     assert data["spin_rad_s"][0] == 250 and data["spin_rad_s"][-1] == -250
     assert data["elevation_deg"][0] == pytest.approx(37.0, rel=DOCUMENTED)
     assert data["elevation_deg"][-1] == pytest.approx(-7.0, rel=DOCUMENTED)
