@@ -95,10 +95,10 @@ def test_fig8_10_spin_returns(tmp_path):
     rows = {r["scenario"]: r for r in json.loads((tmp_path / "demo.json").read_text())["rows"]}
     top, back = rows["topspin"], rows["backspin"]
     assert top["closed_loop_elevation_deg"] < 0 < back["closed_loop_elevation_deg"]
-    # docs/gallery.md: topspin met with a closed face (-1.0 deg), backspin with an open one (+27.7
+    # docs/gallery.md: topspin met with a closed face (-1.2 deg), backspin with an open one (+27.9
     # deg); the demo table: 0.2 / 0.8 mm to the target, 0.2 / 0.4 mm to the plan.
-    assert top["closed_loop_elevation_deg"] == pytest.approx(-1.0, abs=0.5)
-    assert back["closed_loop_elevation_deg"] == pytest.approx(27.7, rel=DOCUMENTED)
+    assert top["closed_loop_elevation_deg"] == pytest.approx(-1.2, abs=0.2)
+    assert back["closed_loop_elevation_deg"] == pytest.approx(27.9, rel=DOCUMENTED)
     for row in (top, back):
         assert row["planned_elevation_deg"] == pytest.approx(
             row["closed_loop_elevation_deg"], abs=0.05

@@ -3,6 +3,7 @@ answers held to the arm program's own inverse kinematics, placed on the rail's c
 and respected by the ball program."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from drake_tt.robot.cell import load_cell
 from drake_tt.robot.reach import REACHED_M, ReachMap, cell_reach, models_sha256
 from drake_tt.robot.reach_build import GridSpec, build_reach_map
 from drake_tt.robot.scene import ArmKinematics
+
+ROOT = Path(__file__).resolve().parent.parent
 
 FIXED, RAIL = load_cell("kr6"), load_cell("kr6_rail")
 
@@ -174,3 +177,19 @@ def test_the_build_command_reproduces_the_shipped_nodes():
     reached_shipped = shipped.residual[np.ix_(*idx)] <= REACHED_M
     assert reached_small.any() and (~reached_small).any()  # the grid spans the edge
     assert np.mean(reached_small == reached_shipped) >= 0.95
+
+
+@pytest.mark.parametrize("name", ["kr6", "tests/cells/kr6_shifted.yaml"])
+def test_a_fixed_arms_map_is_placed_where_the_plant_puts_its_base(name):
+    """Without a rail the map is placed from the cell's base pose, without building a
+    plant; that is where the plant's weld puts the arm's base frame."""
+    from drake_tt.robot.scene import ArmKinematics
+
+    cell = load_cell(str(ROOT / name) if name.endswith(".yaml") else name)
+    placed = cell_reach(cell)
+    kinematics = ArmKinematics(cell)
+    context = kinematics.plant.CreateDefaultContext()
+    base = kinematics.plant.GetFrameByName(cell.base_frame, kinematics.robot[-1])
+    X = base.CalcPoseInWorld(context)
+    assert np.allclose(placed.base_position, X.translation(), atol=1e-12)
+    assert np.allclose(placed.base_rotation, X.rotation().matrix(), atol=1e-12)

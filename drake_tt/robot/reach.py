@@ -292,8 +292,6 @@ RAIL_SAMPLE_SPACING = 0.2  # m between the carriage positions a rail's margin is
 
 @lru_cache(maxsize=16)
 def _cell_reach(source: str, name: str) -> CellReach | None:
-    from drake_tt.robot.scene import ArmKinematics
-
     cell = load_cell(source or name)
     if not cell.reach_map:
         return None
@@ -306,11 +304,27 @@ def _cell_reach(source: str, name: str) -> CellReach | None:
             f"cell {cell.label}: reach_map {cell.reach_map} was built for other models; "
             "rebuild it with `make reach-map`"
         )
+    axis, travel, samples = np.zeros(3), (0.0, 0.0), 1
+    if not cell.has_rail:
+        # The arm's base is welded to W at the cell's base pose (cell.weld_models): no
+        # plant is needed to place the map (building one costs the first plan ~0.1 s).
+        X0 = cell.base_pose()
+        grid = (reach_map.r, reach_map.h, reach_map.beta, reach_map.elevation, reach_map.margin)
+        return CellReach(
+            name=cell.name,
+            grid=tuple(np.ascontiguousarray(g, dtype=float) for g in grid),
+            base_position=np.asarray(X0.translation(), dtype=float).copy(),
+            base_rotation=X0.rotation().matrix().copy(),
+            axis=axis,
+            travel=travel,
+            samples=samples,
+        )
+    from drake_tt.robot.scene import ArmKinematics
+
     kinematics = ArmKinematics(cell)
     plant, context = kinematics.plant, kinematics.plant.CreateDefaultContext()
     base = plant.GetFrameByName(cell.base_frame, kinematics.robot[-1])
     X0 = base.CalcPoseInWorld(context)
-    axis, travel, samples = np.zeros(3), (0.0, 0.0), 1
     rails = np.flatnonzero(kinematics.prismatic)
     if rails.size > 1:
         raise CellError(f"cell {cell.label}: a reach map takes at most one linear axis")
