@@ -44,13 +44,17 @@ def versions() -> dict:
     return out
 
 
-def stamp() -> dict:
-    """What every result file starts with: its schema, the versions, machine and date."""
+def stamp(params=None) -> dict:
+    """What every result file starts with: its schema, the versions, machine and date,
+    and the physical parameters it ran with (``params``; default: the defaults)."""
+    from drake_tt.core.params import Params, params_to_dict
+
     return {
         "schema_version": SCHEMA_VERSION,
         "versions": versions(),
         "machine": machine(),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "parameters": params_to_dict(Params() if params is None else params),
     }
 
 

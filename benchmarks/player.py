@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import machine
+from benchmarks.common import stamp
 from benchmarks.run import REAL_SHOT_FLIGHT_TIME, REAL_SHOT_TARGET, load_real_shots
 from drake_tt.core.params import Params
 from drake_tt.evaluation.scenarios import SPIN_EXPERIMENT_BALL, SPIN_EXPERIMENT_TARGET
@@ -189,8 +189,7 @@ def main(argv=None) -> int:
         f"{np.percentile(replan_times, 90) * 1e3:.1f} ms (camera period {period * 1e3:.1f} ms)"
     )
     document = {
-        "machine": machine(),
-        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **stamp(),
         "quick": args.quick,
         "camera_default": {"rate_hz": 150.0, "noise_m": 0.003, "latency_s": 0.02, "dropout": 0.02},
         "spin_error_at_hit": spin,

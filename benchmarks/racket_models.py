@@ -17,6 +17,7 @@ import json
 import statistics
 from pathlib import Path
 
+from benchmarks.common import stamp
 from drake_tt.calibration.racket_fit import (
     PRESET_RACKETS,
     Bounces,
@@ -106,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         ],
     }
     out = {
+        **stamp(),
         "data": "data/tt_rackets (814 bounces; Gossard 2026, arXiv 2604.11349, MIT)",
         "command": "python -m benchmarks.racket_models",
         "presets_fitted": presets,

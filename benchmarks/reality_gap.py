@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import stamp
 from drake_tt.calibration.racket_fit import PRESET_RACKETS, Bounces, predict, shipped_bounces
 from drake_tt.core import physics
 from drake_tt.core.geometry import is_over_table
@@ -133,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         }
     wall = time.perf_counter() - started
     out = {
+        **stamp(),
         "command": "python -m benchmarks.reality_gap",
         "scenarios_planned": planned,
         "draws_per_condition": args.draws,
