@@ -193,10 +193,12 @@ def add_common(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def serve_until_interrupted(meshcat) -> None:
+def serve_until_interrupted(meshcat, replay: str = "the replay plays in slow motion") -> None:
+    """Keeps the Meshcat server up until Ctrl-C; its address goes to stderr, so that a
+    ``--json -`` document on stdout stays alone there."""
     import time
 
-    print(f"Meshcat: {meshcat.web_url()}  (replay in slow motion; Ctrl-C to quit)", flush=True)
+    print(f"Meshcat: {meshcat.web_url()}  ({replay}; Ctrl-C to quit)", file=sys.stderr, flush=True)
     try:
         while True:
             time.sleep(0.5)

@@ -191,7 +191,9 @@ def _run_with_arm(args, request, params, options, cell) -> int:
         elif args.html:
             print("no replay: nothing was simulated")
     if args.meshcat and meshcat is not None:
-        common.serve_until_interrupted(meshcat)
+        common.serve_until_interrupted(
+            meshcat, "the recording plays at real time; Animations > timeScale slows it"
+        )
     return 0 if rally.ok else 1
 
 
