@@ -176,3 +176,20 @@ def test_legend_names_what_is_drawn(params):
     key = legend_html(meshcat, "replay 10x slower than real time")
     assert "planned return" in key and "ball (" in key and "slower than real time" in key
     assert "camera detections" not in key
+
+
+def test_the_player_diagram_draws_itself_when_given_a_view(params, meshcat):
+    """`drake-tt play --meshcat` runs the player with Drake's MeshcatVisualizer and the
+    ball's pose publisher in its Diagram (drawn as it runs, recorded for --html)."""
+    from drake_tt.control.player import build_player
+
+    request = TOPSPIN.request()
+
+    def kinds(loop):
+        return {type(s) for s in loop.diagram.GetSystems()}
+
+    plain = build_player(params, request.target, request.flight_time)
+    viewed = build_player(params, request.target, request.flight_time, view=LiveView(meshcat))
+    assert MeshcatVisualizer not in kinds(plain) and plain.visualizer is None
+    assert {MeshcatVisualizer, BallPosePublisher} <= kinds(viewed)
+    assert viewed.visualizer is not None

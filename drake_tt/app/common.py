@@ -193,6 +193,22 @@ def add_common(parser: argparse.ArgumentParser) -> None:
     )
 
 
+BROWSER_WAIT_S = 10.0  # s a live view waits for a browser before the run starts
+
+
+def wait_for_browser(meshcat, what: str) -> None:
+    """Prints Meshcat's address (on stderr) and waits up to :data:`BROWSER_WAIT_S` for a
+    browser to connect, so that a live run is seen from its start."""
+    import time
+
+    print(f"Meshcat: {meshcat.web_url()}  ({what})", file=sys.stderr, flush=True)
+    if meshcat.GetNumActiveConnections() == 0:
+        print(f"waiting up to {BROWSER_WAIT_S:g} s for a browser ...", file=sys.stderr, flush=True)
+        deadline = time.monotonic() + BROWSER_WAIT_S
+        while meshcat.GetNumActiveConnections() == 0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+
+
 def serve_until_interrupted(meshcat, replay: str = "the replay plays in slow motion") -> None:
     """Keeps the Meshcat server up until Ctrl-C; its address goes to stderr, so that a
     ``--json -`` document on stdout stays alone there."""

@@ -10,7 +10,6 @@ from drake_tt.app import common
 from drake_tt.robot.cell import load_cell
 
 # Seconds ``--meshcat`` waits for a browser to open the live view before the run starts.
-BROWSER_WAIT_S = 10.0
 
 
 def add_parser(sub) -> None:
@@ -201,7 +200,6 @@ def _closed_loop_drawn(args, rally, params, cell):
     """Runs the rally's closed loop with its Meshcat view in the diagram: drawn live (at
     real time) with ``--meshcat``, only recorded for ``--html``. Fills in the rally's
     closed loop and message as :func:`plan_rally` does; returns the LiveReplay."""
-    import sys
     import time
 
     from drake_tt.control.closed_loop import run_closed_loop
@@ -211,14 +209,7 @@ def _closed_loop_drawn(args, rally, params, cell):
     replay = LiveReplay(start_meshcat(), params, live=live)
     replay.draw_plan(rally.ball)
     if live:
-        out = sys.stderr if args.json == "-" else sys.stdout
-        meshcat = replay.meshcat
-        print(f"Meshcat: {meshcat.web_url()}  (the closed loop is drawn live)", file=out)
-        if meshcat.GetNumActiveConnections() == 0:
-            print(f"waiting up to {BROWSER_WAIT_S:g} s for a browser ...", file=out, flush=True)
-            deadline = time.monotonic() + BROWSER_WAIT_S
-            while meshcat.GetNumActiveConnections() == 0 and time.monotonic() < deadline:
-                time.sleep(0.1)
+        common.wait_for_browser(replay.meshcat, "the closed loop is drawn live")
     started = time.perf_counter()
     loop = run_closed_loop(
         rally.ball,

@@ -167,9 +167,19 @@ def run(args: argparse.Namespace) -> int:
     except (CameraConfigError, PlayerConfigError) as err:
         raise _flag_error(err) from None
     cell = load_cell(args.cell)
+    replay = None
+    if args.html or args.meshcat:
+        from drake_tt.output.visualization import LiveReplay, start_meshcat
+
+        replay = LiveReplay(start_meshcat(), params, live=bool(args.meshcat))
+        if args.meshcat:
+            common.wait_for_browser(replay.meshcat, "the player is drawn live")
     with _Progress(disabled=args.no_progress) as progress:
         request = BallRequest(state, args.target, args.time)
-        result = play(request, params, cell, camera, config, progress=progress.update)
+        result = play(
+            request, params, cell, camera, config, progress=progress.update,
+            view=None if replay is None else replay.view,
+        )  # fmt: skip
     if args.plot:
         from drake_tt.output.plots import plot_play
 
@@ -179,17 +189,12 @@ def run(args: argparse.Namespace) -> int:
 
         common.write_json(args.json, play_json(result))
     meshcat = None
-    if args.html or args.meshcat:
-        from drake_tt.output.visualization import (
-            SceneReplay,
-            draw_player_overlay,
-            start_meshcat,
-        )
+    if replay is not None:
+        from drake_tt.output.visualization import draw_player_overlay
 
-        meshcat = start_meshcat()
-        replay = SceneReplay(meshcat, params, cell=cell)
-        draw_player_overlay(meshcat, result)
-        replay.record(result.ball, arm_positions=result.arm_positions)
+        meshcat = replay.meshcat
+        draw_player_overlay(meshcat, result, params)
+        replay.finish(result.ball)
         if args.html:
             with open(args.html, "w") as f:
                 f.write(replay.html())
@@ -224,5 +229,7 @@ def run(args: argparse.Namespace) -> int:
         if args.plot:
             print(f"wrote figure {args.plot}")
     if args.meshcat and meshcat is not None:
-        common.serve_until_interrupted(meshcat)
+        common.serve_until_interrupted(
+            meshcat, "the recording plays at real time; Animations > timeScale slows it"
+        )
     return 0 if result.ok else 1

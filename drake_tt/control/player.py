@@ -27,7 +27,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_tt.control.closed_loop import add_arm_controller, add_ball_on_racket
+from drake_tt.control.closed_loop import (
+    LiveView,
+    add_arm_controller,
+    add_ball_on_racket,
+    add_live_view,
+)
 from drake_tt.core.params import Params
 from drake_tt.perception.camera import BallCamera, CameraConfig
 from drake_tt.perception.estimator import BallEstimator, FilterConfig
@@ -235,6 +240,8 @@ class PlayerDiagram:
     planner: BallPlanner
     ball_log: object
     arm_log: object
+    visualizer: object | None = None  # Drake's MeshcatVisualizer, with a view
+    view: LiveView | None = None
 
 
 def build_player(
@@ -246,10 +253,12 @@ def build_player(
     config: PlayerConfig | None = None,
     filter_config: FilterConfig | None = None,
     sample_rate: float = 1000.0,
+    view: LiveView | None = None,
 ) -> PlayerDiagram:
     """The whole player as one Diagram: plant, ball, camera, estimator, planner and the
     arm's inverse-dynamics controller, with exported ports ``ball_state``,
-    ``detection``, ``estimate``, ``arm_state`` and ``desired_state``."""
+    ``detection``, ``estimate``, ``arm_state`` and ``desired_state``; with ``view``, Drake's
+    ``MeshcatVisualizer`` and the ball's pose publisher draw it on ``view.meshcat``."""
     camera, config = camera or CameraConfig(), config or PlayerConfig()
     filter_config = filter_config or FilterConfig()
     builder = DiagramBuilder()
@@ -258,6 +267,9 @@ def build_player(
     kinematics = ArmKinematics(scene=scene)
     controller, _ = add_arm_controller(builder, scene, kinematics)
     _, ball = add_ball_on_racket(builder, scene, params)
+    visualizer = None
+    if view is not None:
+        visualizer, _ = add_live_view(builder, scene, ball, view)
     cam = builder.AddSystem(BallCamera(camera))
     cam.set_name("camera")
     estimator = builder.AddSystem(BallEstimator(params, camera, filter_config))
@@ -289,8 +301,9 @@ def build_player(
     diagram = builder.Build()
     diagram.set_name("drake_tt_player")
     return PlayerDiagram(
-        diagram, scene, kinematics, ball, cam, estimator, planner, ball_log, arm_log
-    )
+        diagram, scene, kinematics, ball, cam, estimator, planner, ball_log, arm_log,
+        visualizer, view,
+    )  # fmt: skip
 
 
 @dataclass
@@ -336,6 +349,7 @@ def play(
     filter_config: FilterConfig | None = None,
     end_time: float | None = None,
     progress: Callable[[float, float | None], None] | None = None,
+    view: LiveView | None = None,
 ) -> PlayResult:
     """Plays ``request`` (the ball's true initial state, the target and the flight time)
     with the player loop: builds the player, runs it from the true state (the arm at
@@ -347,7 +361,8 @@ def play(
     at ``end_time`` if given, else :data:`LANDING_MARGIN_S` after the planned landing of
     the stroke being played (at most :data:`MAX_RUN_S`). ``progress(t, end)`` is called
     every :data:`RUN_CHUNK_S` of simulated time with the run's end as now planned (None
-    before the first stroke)."""
+    before the first stroke). With ``view`` the run is drawn on its Meshcat as it runs
+    (paced at real time when ``view.live``) and recorded there."""
     if request.bounced:
         raise ValueError("request: the player plays a ball from before its bounce (bounced=False)")
     initial_state, target, flight_time = request.initial_state, request.target, request.flight_time
@@ -357,7 +372,7 @@ def play(
         raise ValueError(f"end_time must be in (0, {MAX_RUN_S:g}] s, got {end_time}")
     started = time.perf_counter()
     camera, config = camera or CameraConfig(), config or PlayerConfig()
-    loop = build_player(params, target, flight_time, cell, camera, config, filter_config)
+    loop = build_player(params, target, flight_time, cell, camera, config, filter_config, view=view)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     plant = loop.scene.plant
@@ -369,6 +384,10 @@ def play(
     simulator.get_mutable_integrator().set_maximum_step_size(
         resolving_max_step(initial_state, params, speed)
     )
+    if loop.visualizer is not None:
+        simulator.set_target_realtime_rate(1.0 if view.live else 0.0)
+        loop.visualizer.DeleteRecording()
+        loop.visualizer.StartRecording(set_transforms_while_recording=view.live)
     simulator.Initialize()
     planner_context = loop.planner.GetMyContextFromRoot(context)
 
@@ -392,6 +411,9 @@ def play(
             break
         if context.get_time() >= run_end - 1e-12:
             break
+    if loop.visualizer is not None:
+        loop.visualizer.StopRecording()
+        loop.visualizer.PublishRecording()
     run = collect_ball_run(simulator, loop.ball, loop.ball_log, status, 0.0)
     arm = loop.arm_log.FindLog(context)
     planner = loop.planner.planner_state(loop.planner.GetMyContextFromRoot(context))
