@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import importlib
 
-from drake_tt.core.versions import __version__
-
 # Public name -> the module that defines it.
 _EXPORTS = {
     "BallParams": "drake_tt.core.params",
@@ -65,6 +63,11 @@ __all__ = ["__version__", *_EXPORTS]
 
 
 def __getattr__(name: str):
+    if name == "__version__":
+        from drake_tt.core.versions import installed_version
+
+        globals()["__version__"] = installed_version("drake_tt")
+        return globals()["__version__"]
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'drake_tt' has no attribute {name!r}")

@@ -24,9 +24,11 @@ class Box:
 
     def signed_distance(self, p: np.ndarray) -> float:
         """Distance from ``p`` to the box surface, negative inside (m)."""
-        q = [abs(p[i] - self.center[i]) - self.half_size[i] for i in range(3)]
-        outside = math.sqrt(sum(max(qi, 0.0) ** 2 for qi in q))
-        return outside + min(max(q), 0.0)
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        (cx, cy, cz), (hx, hy, hz) = self.center, self.half_size
+        qx, qy, qz = abs(x - cx) - hx, abs(y - cy) - hy, abs(z - cz) - hz
+        ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+        return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, qy, qz), 0.0)
 
     def signed_distances(self, points: np.ndarray) -> np.ndarray:
         """:meth:`signed_distance` of many points (N, 3) at once (N,); the scalar one is

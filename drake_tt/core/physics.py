@@ -11,6 +11,7 @@ Conventions: world frame W with z up; ball state x = [p (3), v (3), ω (3)].
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,20 @@ def _cross(a: Array, b: Array) -> Array:
 def flight_acceleration(velocity: Array, spin: Array, params: Params) -> Array:
     """Eq. 1: p̈ = g − k_D |v| v + k_M ω × v (m/s²)."""
     ball = params.ball
+    if isinstance(velocity, np.ndarray) and velocity.dtype == np.float64:
+        # The same terms on Python floats: the simulator evaluates this at every step,
+        # where numpy's per-call overhead on 3-vectors would dominate.
+        vx, vy, vz = velocity.tolist()
+        wx, wy, wz = np.asarray(spin, dtype=float).tolist()
+        drag = ball.drag_coefficient * math.sqrt(vx * vx + vy * vy + vz * vz)
+        magnus = ball.magnus_coefficient
+        return np.array(
+            [
+                -drag * vx + magnus * (wy * vz - wz * vy),
+                -drag * vy + magnus * (wz * vx - wx * vz),
+                -params.gravity - drag * vz + magnus * (wx * vy - wy * vx),
+            ]
+        )
     speed = _sqrt(velocity[0] ** 2 + velocity[1] ** 2 + velocity[2] ** 2)
     gravity = np.array([0.0, 0.0, -params.gravity])
     return (

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
 # The distributions whose versions a result records, by the name they are installed as.
 DISTRIBUTIONS = ("drake_tt", "drake", "numpy", "numba")
 
@@ -11,6 +9,8 @@ DISTRIBUTIONS = ("drake_tt", "drake", "numpy", "numba")
 def installed_version(distribution: str) -> str:
     """The installed version of ``distribution`` (from its metadata, nothing imported);
     ``"unknown"`` when it is not installed (e.g. drake_tt run from a source tree)."""
+    from importlib.metadata import PackageNotFoundError, version  # ~40 ms: when asked
+
     try:
         return version(distribution)
     except PackageNotFoundError:
@@ -22,4 +22,7 @@ def versions() -> dict[str, str]:
     return {name: installed_version(name) for name in DISTRIBUTIONS}
 
 
-__version__ = installed_version("drake_tt")
+def __getattr__(name: str):
+    if name == "__version__":  # read from the metadata on first use
+        return installed_version("drake_tt")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -185,8 +185,11 @@ class BallSimulator(LeafSystem):
         return self._state(context)[2] - self._radius - self._params.geometry.floor_height
 
     def _RacketGuard(self, context) -> float:
-        racket = RacketState.from_vector(self._racket_port.Eval(context))
-        return self._blade_gap(self._state(context)[0:3], racket)
+        centre, normal = RacketState.face_of(self._racket_port.Eval(context))
+        distance, _, _ = disc_distance(
+            self._state(context)[0:3], centre, normal, self._params.racket.radius
+        )
+        return distance - self._radius
 
     def _LeaveGuard(self, context) -> float:
         log = self.log(context)

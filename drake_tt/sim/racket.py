@@ -3,10 +3,10 @@ constant velocity."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -42,9 +42,28 @@ class RacketState:
         )
 
     @staticmethod
+    def face_of(vector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The blade's centre and face normal of a racket-state vector, without building
+        the whole state (the guard evaluates them at every integrator step)."""
+        w, x, y, z = vector[3:7]
+        s = 2.0 / (w * w + x * x + y * y + z * z)
+        normal = np.array([s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y)])
+        return np.asarray(vector[0:3], dtype=float), normal
+
+    @staticmethod
     def from_vector(vector: np.ndarray) -> RacketState:
+        # The unit quaternion's rotation matrix, written out: the simulator's racket guard
+        # converts the racket's state on every evaluation, and Drake's
+        # RotationMatrix(Quaternion(...)) costs several times this (equal to 1e-15, tested).
         q = np.asarray(vector[3:7], dtype=float)
-        rotation = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+        w, x, y, z = q / math.sqrt(float(q @ q))
+        rotation = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
         return RacketState(
             position=np.array(vector[0:3]),
             rotation=rotation,
