@@ -21,6 +21,7 @@ def python_blocks(text: str) -> list[str]:
 def output_block_after(text: str, code: str) -> str:
     """The ``` block that follows a code block (its printed output)."""
     after = text[text.index(code) + len(code) :]
+    after = after[after.index("```") + 3 :]  # past the code block's own closing fence
     found = re.search(r"```\n(.*?)```", after, flags=re.S)
     assert found, "no output block after the snippet"
     return found.group(1)
