@@ -22,7 +22,7 @@ from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import Context, DiagramBuilder
 
 from drake_tt.core.params import TableGeometry
-from drake_tt.robot.cell import CellError, RobotCell, load_cell, models_dir
+from drake_tt.robot.cell import CellError, RobotCell, load_cell, models_dir, weld_models
 
 
 @dataclass
@@ -51,20 +51,7 @@ def _load(plant: MultibodyPlant, cell: RobotCell) -> dict[str, ModelInstanceInde
     (instances["arm"],) = parser.AddModels(str(cell.model_path(cell.arm_model)))
     (instances["racket"],) = parser.AddModels(str(cell.model_path(cell.racket_model)))
     (instances["table"],) = parser.AddModels(str(cell.model_path(cell.table_model)))
-    arm, racket = instances["arm"], instances["racket"]
-    world = plant.world_frame()
-    base = plant.GetFrameByName(cell.base_frame, arm)
-    if cell.has_rail:
-        rail = instances["rail"]
-        plant.WeldFrames(world, plant.GetFrameByName(cell.rail_frame, rail), cell.base_pose())
-        plant.WeldFrames(plant.GetFrameByName(cell.carriage_frame, rail), base)
-    else:
-        plant.WeldFrames(world, base, cell.base_pose())
-    plant.WeldFrames(
-        plant.GetFrameByName(cell.flange_frame, arm),
-        plant.GetFrameByName(cell.racket_handle_frame, racket),
-    )
-    plant.WeldFrames(world, plant.GetFrameByName("table", instances["table"]))
+    weld_models(plant, cell, {f"{key}_model": model for key, model in instances.items()})
     if cell.pedestal_width > 0.0 and plant.geometry_source_is_registered():
         # The pedestal under the base (under the whole rail with one), floor to base.
         floor_z = TableGeometry().floor_height
