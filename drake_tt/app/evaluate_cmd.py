@@ -62,6 +62,14 @@ def add_parser(sub) -> None:
         metavar="MM",
         help="> 0: play through the player loop with this camera noise",
     )
+    parser.add_argument(
+        "--compute-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="with --noise-mm: the compute time each plan is charged, 0 to 1000 ms "
+        "(default: each plan's measured wall time)",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--workers", type=int, default=2, help="local Ray workers (default 2)")
     parser.add_argument(
@@ -85,6 +93,7 @@ FLAGS = {
     "target": "--target",
     "flight_time": "--time",
     "noise_m": "--noise-mm",
+    "compute_s": "--compute-ms",
     "params": "--params",
     "workers": "--workers",
     "address": "--address",
@@ -114,6 +123,16 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sample {args.sample} is outside [1, all shots]")
     if not (0.0 <= args.noise_mm <= 100.0):
         raise UsageError(f"--noise-mm {args.noise_mm:g} is outside [0, 100] mm")
+    compute_s = None if args.compute_ms is None else args.compute_ms * 1e-3
+    if compute_s is not None:
+        from drake_tt.control.player import PlayerConfig, PlayerConfigError
+
+        try:
+            PlayerConfig(compute_s=compute_s)
+        except PlayerConfigError as err:
+            raise UsageError(
+                f"--compute-ms {args.compute_ms:g} is outside [0, {err.high * 1e3:g}] ms"
+            ) from None
     try:
         import ray  # noqa: F401
     except ImportError:
@@ -123,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
     config = EvaluateConfig(
         data=args.data, out=args.out, sample=args.sample, seed=args.seed,
         cell=args.cell or "kr6", target=tuple(float(v) for v in args.target),
-        flight_time=args.time, noise_m=args.noise_mm * 1e-3, params=args.params,
+        flight_time=args.time, noise_m=args.noise_mm * 1e-3, compute_s=compute_s,
+        params=args.params,
         workers=args.workers, address=args.address, retries=args.retries,
     )  # fmt: skip
     try:

@@ -63,6 +63,14 @@ def add_parser(sub) -> None:
         help="re-plans per second once the estimate is confident (default 50)",
     )
     parser.add_argument(
+        "--compute-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="the compute time each plan is charged before its stroke takes effect, 0 to "
+        "1000 ms (default: each plan's measured wall time)",
+    )
+    parser.add_argument(
         "--plan-once",
         action="store_true",
         help="plan once from the first confident estimate, never re-plan",
@@ -93,6 +101,7 @@ FLAGS = {
     "dropout": ("--dropout", 1.0, ""),
     "seed": ("--seed", 1, ""),
     "replan_rate_hz": ("--replan-rate", 1.0, "Hz"),
+    "compute_s": ("--compute-ms", 1e3, "ms"),
 }
 
 
@@ -163,7 +172,10 @@ def run(args: argparse.Namespace) -> int:
             rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,
             latency_s=args.latency_ms * 1e-3, dropout=args.dropout, seed=args.seed,
         )  # fmt: skip
-        config = PlayerConfig(replan_rate_hz=args.replan_rate, replan=not args.plan_once)
+        config = PlayerConfig(
+            replan_rate_hz=args.replan_rate, replan=not args.plan_once,
+            compute_s=None if args.compute_ms is None else args.compute_ms * 1e-3,
+        )  # fmt: skip
     except (CameraConfigError, PlayerConfigError) as err:
         raise _flag_error(err) from None
     cell = load_cell(args.cell)
@@ -209,6 +221,14 @@ def run(args: argparse.Namespace) -> int:
             print(
                 f"planner: {len(times)} re-plans, solve median {np.median(times) * 1e3:.1f} ms, "
                 f"max {np.max(times) * 1e3:.1f} ms; last: {result.replans[-1].status}"
+            )
+            budget = config.compute_s
+            charged = "measured" if budget is None else f"budget {budget * 1e3:g} ms"
+            overruns = sum(r.overran for r in result.replans)
+            print(
+                f"compute charged: {charged}; {sum(r.handed_over for r in result.replans)} "
+                f"strokes taken over, {sum(r.dropped for r in result.replans)} plans dropped"
+                + ("" if budget is None else f", {overruns} over budget")
             )
         if result.spin_error_at_hit is not None:
             print(

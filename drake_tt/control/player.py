@@ -12,6 +12,12 @@ The planner re-plans the ball program (warm-started from its previous plan) and 
 stroke (from the reference's state at that instant, so the stroke changes without a jump)
 at ``replan_rate_hz`` once the estimate is confident, and stops re-planning ``freeze_s``
 before the planned hit (docs/design.md, "The player loop").
+
+Thinking is not free: a plan computed from the estimate read at ``t`` takes effect at
+``t + Δ`` (Δ: its measured wall time, or the fixed budget ``PlayerConfig.compute_s``).
+Until then the arm follows its previous stroke, and the new stroke starts from that
+stroke's q, q̇, q̈ at ``t + Δ``; a plan that would take effect inside its own freeze window
+or after the hit of the stroke being played is dropped.
 """
 
 from __future__ import annotations
@@ -59,6 +65,15 @@ from drake_tt.sim.simulator import (
 LANDING_MARGIN_S = 0.5
 MAX_RUN_S = 15.0
 RUN_CHUNK_S = 0.05  # simulated time between checks of the deadline (and progress reports)
+MAX_COMPUTE_S = 1.0  # the largest fixed compute budget accepted
+# Measured compute: a stroke is planned to start at a commit time, the wall time spent so
+# far plus ARM_TIME_MARGIN times the previous arm program's wall time (at least
+# MIN_ARM_TIME_S); an arm program that ends after its commit time is run again with twice
+# the margin's time, at most ARM_ATTEMPTS times in all, and the plan is dropped if still
+# late.
+ARM_TIME_MARGIN = 1.5
+MIN_ARM_TIME_S = 0.01
+ARM_ATTEMPTS = 3
 
 
 class PlayerConfigError(ValueError):
@@ -79,10 +94,19 @@ class PlayerConfig:
     min_detections: int = 10  # the estimate's detections before the first plan
     max_position_std_m: float = 0.01  # the estimate's position σ before the first plan
     replan: bool = True  # False: plan once, from the first confident estimate
+    # The compute time a plan is charged before it takes effect: None, its measured wall
+    # time; a number (s), that fixed budget (reproducible runs; 0 makes thinking free).
+    compute_s: float | None = None
 
     def __post_init__(self):
         if not (1.0 <= self.replan_rate_hz <= 500.0):
             raise PlayerConfigError("replan_rate_hz", self.replan_rate_hz, 1.0, 500.0, "Hz")
+        if self.compute_s is not None and not (
+            isinstance(self.compute_s, (int, float))
+            and math.isfinite(self.compute_s)
+            and 0.0 <= self.compute_s <= MAX_COMPUTE_S
+        ):
+            raise PlayerConfigError("compute_s", self.compute_s, 0.0, MAX_COMPUTE_S, "s")
 
 
 @dataclass
@@ -95,11 +119,27 @@ class Replan:
     hit_point: np.ndarray | None = None  # the ball's centre at the planned hit
     estimate_time: float | None = None  # s: the time of the estimate planned from
     bounced: bool = False  # the estimate had seen the bounce
+    applied_at: float | None = None  # s: when the stroke took effect (None: none did)
+    compute_s: float | None = None  # s: the compute time charged (applied_at - time)
+    overran: bool = False  # fixed budget: the measured wall time exceeded it
+    dropped: bool = False  # a stroke was planned but would have taken effect too late
+    trajectory: object | None = field(default=None, repr=False)  # the stroke handed over
 
     @property
     def handed_over(self) -> bool:
-        """A new stroke replaced the one being played at ``time``."""
+        """A new stroke replaced the one being played, at ``applied_at``."""
         return self.hit_time is not None
+
+
+@dataclass
+class _Pending:
+    """A stroke computed and waiting for the time it takes effect."""
+
+    trajectory: object
+    arm_plan: ArmPlan
+    ball_plan: BallPlan
+    hit_time: float
+    applied_at: float
 
 
 @dataclass
@@ -109,6 +149,8 @@ class _PlannerState:
     arm_plan: ArmPlan | None = None
     hit_time: float | None = None
     replans: list = field(default_factory=list)
+    pending: _Pending | None = None  # a stroke in flight (computed, not yet in effect)
+    arm_time_s: float = MIN_ARM_TIME_S  # the last arm program's wall time
 
 
 class BallPlanner(LeafSystem):
@@ -148,8 +190,8 @@ class BallPlanner(LeafSystem):
         n = self.kinematics.num_joints
         if trajectory is None:
             return self.kinematics.home.copy(), np.zeros(n), np.zeros(n)
+        inside = trajectory.start_time() <= t < trajectory.end_time()
         t = min(max(t, trajectory.start_time()), trajectory.end_time())
-        inside = trajectory.start_time() < t < trajectory.end_time()
         q = trajectory.value(t)[:, 0]
         if not inside:
             return q, np.zeros(n), np.zeros(n)
@@ -159,18 +201,38 @@ class BallPlanner(LeafSystem):
             trajectory.EvalDerivative(t, 2)[:, 0],
         )
 
+    @staticmethod
+    def _in_effect(s: _PlannerState, t: float) -> _PlannerState:
+        """The planner's state as it acts at t: a pending stroke whose time has come
+        replaces the one being played."""
+        p = s.pending
+        if p is None or t < p.applied_at:
+            return s
+        return replace(
+            s, trajectory=p.trajectory, arm_plan=p.arm_plan, ball_plan=p.ball_plan,
+            hit_time=p.hit_time, pending=None,
+        )  # fmt: skip
+
+    def _trajectory(self, context):
+        s, t = context.get_abstract_state(self._state).get_value(), context.get_time()
+        p = s.pending
+        return p.trajectory if p is not None and t >= p.applied_at else s.trajectory
+
     def _Desired(self, context, output):
-        s = context.get_abstract_state(self._state).get_value()
-        q, v, _ = self._reference(s.trajectory, context.get_time())
+        q, v, _ = self._reference(self._trajectory(context), context.get_time())
         output.SetFromVector(np.concatenate([q, v]))
 
     def _Acceleration(self, context, output):
-        s = context.get_abstract_state(self._state).get_value()
-        output.SetFromVector(self._reference(s.trajectory, context.get_time())[2])
+        output.SetFromVector(self._reference(self._trajectory(context), context.get_time())[2])
 
     def _Update(self, context, state):
-        old = context.get_abstract_state(self._state).get_value()
+        stored = context.get_abstract_state(self._state).get_value()
         t = context.get_time()
+        old = self._in_effect(stored, t)
+        if old is not stored:  # the stroke in flight took effect since the last update
+            state.get_mutable_abstract_state(self._state).set_value(old)
+        if old.pending is not None:  # a plan is in flight: no new one starts
+            return
         estimate = np.asarray(self._estimate.Eval(context))
         c = self.config
         ready = estimate[20] >= c.min_detections and np.max(estimate[10:13]) <= c.max_position_std_m
@@ -192,8 +254,13 @@ class BallPlanner(LeafSystem):
             if old.ball_plan is not None and old.ball_plan.request.bounced == bounced
             else None
         )
-        q, v, a = self._reference(old.trajectory, t)
-        start = ArmStart(t, q, v, a)
+
+        def commit_time(predicted_arm_s: float) -> float:
+            """When the stroke about to be planned takes effect (and starts)."""
+            if c.compute_s is not None:
+                return t + c.compute_s
+            return t + (time.perf_counter() - started) + ARM_TIME_MARGIN * predicted_arm_s
+
         # As plan_rally: when the arm cannot play the hit, the ball is re-planned with
         # the cell's smaller hitting volumes (a stroke from a moving arm, later in the
         # ball's flight, runs out of time and torque more often than one from home).
@@ -209,24 +276,63 @@ class BallPlanner(LeafSystem):
             if ball.hit is None:
                 break
             hit = replace(ball.hit, time=ball.hit.time + t_est)
-            arm = plan_arm(
-                hit, self.kinematics, options=self.arm_options, start=start,
-                previous=old.arm_plan, params=self.params,
-            )  # fmt: skip
+            predicted = max(new.arm_time_s, MIN_ARM_TIME_S)
+            arm, too_late, late = None, "", False
+            for _ in range(1 if c.compute_s is not None else ARM_ATTEMPTS):
+                commit = commit_time(predicted)
+                too_late = self._too_late(commit, hit.time, old.hit_time)
+                if too_late:  # no stroke can take effect in time
+                    break
+                q, v, a = self._reference(old.trajectory, commit)
+                arm_started = time.perf_counter()
+                arm = plan_arm(
+                    hit, self.kinematics, options=self.arm_options,
+                    start=ArmStart(commit, q, v, a), previous=old.arm_plan, params=self.params,
+                )  # fmt: skip
+                new.arm_time_s = time.perf_counter() - arm_started
+                late = c.compute_s is None and t + (time.perf_counter() - started) > commit
+                if not late:
+                    break
+                predicted *= 2.0
+            if too_late or late:
+                record.dropped = True
+                record.landing = ball.landing_position[0:2].copy()
+                record.hit_point = np.asarray(hit.ball_position, dtype=float).copy()
+                record.status = f"dropped: {too_late or 'computed after its start time'}"
+                break
             if arm.status == ARM_SOLVED:
                 record.status = str(ball.status)
-                record.hit_time, record.landing = hit.time, ball.landing_position[0:2].copy()
+                record.landing = ball.landing_position[0:2].copy()
                 record.hit_point = np.asarray(hit.ball_position, dtype=float).copy()
-                new.trajectory, new.arm_plan, new.hit_time = arm.trajectory, arm, hit.time
-                new.ball_plan = ball
+                record.hit_time, record.applied_at = hit.time, commit
+                record.compute_s = c.compute_s if c.compute_s is not None else commit - t
+                record.trajectory = arm.trajectory
+                new.pending = _Pending(arm.trajectory, arm, ball, hit.time, commit)
                 break
             record.status = f"{ball.status}; arm {arm.status}"
         record.solve_time_s = time.perf_counter() - started
+        if c.compute_s is not None:
+            record.overran = record.solve_time_s > c.compute_s
         new.replans.append(record)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
+    def _too_late(self, applied_at: float, hit_time: float, playing_hit: float | None) -> str:
+        """Why a stroke taking effect at ``applied_at`` comes too late ('' if it does not)."""
+        freeze = hit_time - self.config.freeze_s
+        if applied_at > freeze:
+            return f"would take effect at {applied_at:.4f} s, after its freeze time {freeze:.4f} s"
+        if playing_hit is not None and applied_at > playing_hit:
+            return (
+                f"would take effect at {applied_at:.4f} s, after the hit being played "
+                f"at {playing_hit:.4f} s"
+            )
+        return ""
+
     def planner_state(self, context) -> _PlannerState:
-        return context.get_abstract_state(self._state).get_value()
+        """The planner's state as it acts at the context's time."""
+        return self._in_effect(
+            context.get_abstract_state(self._state).get_value(), context.get_time()
+        )
 
 
 @dataclass

@@ -88,16 +88,19 @@ class EvaluateConfig:
     target: tuple[float, float] = (0.9, 0.0)
     flight_time: float = 0.45
     noise_m: float = 0.0  # > 0: the player loop with a camera of this σ
+    compute_s: float | None = None  # the player's compute charge (PlayerConfig.compute_s)
     params: str | None = None
     workers: int = 2
     address: str | None = None
     retries: int = 2
 
 
-def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m=0.0, seed=0):
+def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m=0.0, seed=0,
+                 compute_s=None):  # fmt: skip
     """One shot planned and played in closed loop: perfect information (``plan_rally``)
-    when ``noise_m`` is 0, else the player loop with a camera of that σ. A dict of plain
-    values (the JSONL line's outcome).
+    when ``noise_m`` is 0, else the player loop with a camera of that σ, each plan charged
+    ``compute_s`` (see :class:`PlayerConfig`; None: its measured wall time). A dict of
+    plain values (the JSONL line's outcome).
 
     In both modes the incoming ball is classified by the same perfect-information ball
     plan: a ball that misses the table (``incoming_invalid``) or that the arm cannot
@@ -108,7 +111,7 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
     target = np.asarray(target, dtype=float)
     started = time.perf_counter()
     if noise_m > 0.0:
-        from drake_tt.control.player import play
+        from drake_tt.control.player import PlayerConfig, play
         from drake_tt.perception.camera import CameraConfig
 
         request = BallRequest(state, target, flight_time)
@@ -116,7 +119,8 @@ def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m
         result = None
         if ball.hit is not None and not ball.out_of_reach:
             result = play(request, params, kinematics.cell,
-                          camera=CameraConfig(noise_m=noise_m, seed=seed))  # fmt: skip
+                          camera=CameraConfig(noise_m=noise_m, seed=seed),
+                          config=PlayerConfig(compute_s=compute_s))  # fmt: skip
         return shot_played_json(ball, result, time.perf_counter() - started)
     from drake_tt.control.rally import plan_rally
 
@@ -143,13 +147,15 @@ class ShotWorker:
     """A Ray actor's body: the cell's models and programs built once, many shots played."""
 
     def __init__(self, cell: str, params_file: str | None, target, flight_time, noise_m,
-                 settings_row: dict | None = None, crash: str = ""):  # fmt: skip
+                 settings_row: dict | None = None, crash: str = "",
+                 compute_s: float | None = None):  # fmt: skip
         from drake_tt.robot.cell import load_cell
         from drake_tt.robot.scene import ArmKinematics
 
         self.kinematics = ArmKinematics(load_cell(cell))
         self.params = load_params(params_file)
         self.target, self.flight_time, self.noise_m = target, flight_time, noise_m
+        self.compute_s = compute_s
         self.settings_row = dict(settings_row or {})
         self.crash = crash
         self.name = f"{socket.gethostname()}:{os.getpid()}"
@@ -159,7 +165,8 @@ class ShotWorker:
         _crash_if_asked(shot_id, self.crash)
         try:
             outcome = shot_outcome(self.kinematics, self.params, state, self.target,
-                                   self.flight_time, self.noise_m, seed=shot_id)  # fmt: skip
+                                   self.flight_time, self.noise_m, seed=shot_id,
+                                   compute_s=self.compute_s)  # fmt: skip
         except Exception as err:  # the shot's own failure, recorded with its cause
             outcome = shot_error_json(_reason(err))
         return evaluate_row_json(shot_id, state, self.name, self.settings_row, outcome,
@@ -378,6 +385,13 @@ def _check_numbers(config: EvaluateConfig, geometry) -> None:
             raise EvaluateError(name, f"{value!r} is outside [{lo:g}, {hi:g}]")
     if config.flight_time <= 0.0:
         raise EvaluateError("flight_time", f"{config.flight_time!r} must be > 0")
+    if config.compute_s is not None:
+        from drake_tt.control.player import PlayerConfig, PlayerConfigError
+
+        try:
+            PlayerConfig(compute_s=config.compute_s)
+        except PlayerConfigError as err:
+            raise EvaluateError("compute_s", str(err).removeprefix("compute_s ")) from None
     for name, value, lo, hi in (("workers", config.workers, 1, 512),
                                 ("retries", config.retries, 0, 20)):  # fmt: skip
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
@@ -552,7 +566,7 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings)
     )
     crash = os.environ.get(CRASH_HOOK, "")
     actors = [Worker.remote(config.cell, config.params, config.target, config.flight_time,
-                            config.noise_m, row_settings, crash)
+                            config.noise_m, row_settings, crash, config.compute_s)
               for _ in range(count)]  # fmt: skip
     queue = list(todo)
     pending = {}

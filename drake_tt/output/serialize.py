@@ -255,7 +255,10 @@ def play_json(result: PlayResult) -> dict[str, Any]:
             "rate_hz": result.config.replan_rate_hz,
             "freeze_s": result.config.freeze_s,
             "replanning": result.config.replan,
+            "compute_s": result.config.compute_s,
         },
+        "dropped_plans": sum(r.dropped for r in result.replans),
+        "overruns": sum(r.overran for r in result.replans),
         "target": _list(result.target),
         "true_initial_state": _list(result.true_state),
         "landing": {
@@ -298,6 +301,9 @@ def play_json(result: PlayResult) -> dict[str, Any]:
                 "hit_time": r.hit_time,
                 "landing": _list(r.landing),
                 "hit_point": _list(r.hit_point),
+                "applied_at": r.applied_at,
+                "compute_s": r.compute_s,
+                "overran": r.overran,
             }
             for r in result.replans
         ],
@@ -657,10 +663,13 @@ FIELDS: tuple[FieldMap, ...] = (
         "replan_rate_hz": ("replan.rate_hz",),
         "freeze_s": ("replan.freeze_s",),
         "replan": ("replan.replanning",),
+        "compute_s": ("replan.compute_s",),
     }, omitted=("min_detections", "max_position_std_m")),
-    FieldMap(Replan, "play", _same("replans[].", "time", "solve_time_s", "status",
-                                   "hit_time", "landing", "hit_point"),
-             omitted=("estimate_time", "bounced")),
+    FieldMap(Replan, "play", {
+        **_same("replans[].", "time", "solve_time_s", "status", "hit_time", "landing",
+                "hit_point", "applied_at", "compute_s", "overran"),
+        "dropped": ("dropped_plans", "replans[].status"),
+    }, omitted=("estimate_time", "bounced", "trajectory")),
     FieldMap(RallyPlan, "evaluate_row", {
         "ball": ("ball_status", "out_of_reach", "incoming_invalid", "ball_s"),
         "arm": ("arm", "arm_s"),

@@ -1,0 +1,113 @@
+"""The player charges compute time: a plan made from the estimate read at ``t`` takes
+effect at ``t + Δ``, its stroke starting from the previous stroke's q, q̇, q̈ there (no
+jump); a plan that would take effect inside its own freeze window is dropped and
+reported; the budget is range-checked in the library and on both commands."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from drake_tt.app.cli import main
+from drake_tt.control.player import PlayerConfig, PlayerConfigError, play
+from drake_tt.core.params import Params
+from drake_tt.evaluation.scenarios import TOPSPIN
+from drake_tt.perception.camera import CameraConfig
+
+EXACT = CameraConfig(noise_m=0.0, dropout=0.0)
+
+
+def _state(trajectory, t, home):
+    """q, q̇, q̈ of a stroke at t (home at rest before the first)."""
+    if trajectory is None:
+        return [home, np.zeros_like(home), np.zeros_like(home)]
+    return [trajectory.EvalDerivative(t, k)[:, 0] if k else trajectory.value(t)[:, 0]
+            for k in range(3)]  # fmt: skip
+
+
+def test_a_plan_takes_effect_its_budget_later_without_a_jump():
+    budget = 0.030
+    result = play(TOPSPIN.request(), Params(), camera=EXACT,
+                  config=PlayerConfig(compute_s=budget))  # fmt: skip
+    assert result.ok, result.message
+    handed = [r for r in result.replans if r.handed_over]
+    assert len(handed) >= 5
+    home = result.arm_q[0]
+    previous = None
+    for r in handed:
+        assert abs(r.applied_at - (r.time + budget)) < 1e-6, (r.time, r.applied_at)
+        assert r.compute_s == budget and not r.dropped
+        assert r.trajectory.start_time() == pytest.approx(r.applied_at, abs=1e-12)
+        old = _state(previous, r.applied_at, home)
+        new = _state(r.trajectory, r.applied_at, home)
+        for k in range(3):  # q, q̇, q̈ of the desired trajectory at the switch
+            np.testing.assert_allclose(new[k], old[k], rtol=0, atol=1e-9, err_msg=f"d{k}")
+        previous = r.trajectory
+    # While a plan is in flight no other starts: each starts after the last took effect.
+    for before, after in zip(handed, handed[1:], strict=False):
+        assert after.time >= before.applied_at
+    assert all(r.overran == (r.solve_time_s > budget) for r in result.replans)
+
+
+def test_a_plan_landing_in_its_freeze_window_is_dropped_and_reported(tmp_path, capsys):
+    """With 300 ms of compute per plan, the third plan of the topspin ball (hit ~0.87 s)
+    would take effect inside its freeze window: it is dropped, and the stroke played is
+    the last one that took effect in time. The JSON counts it (and passes the schema,
+    which the conftest checks on every document written)."""
+    out = tmp_path / "play.json"
+    ball = TOPSPIN.request().initial_state
+    code = main([
+        "play", "--position", ",".join(f"{v:g}" for v in ball[0:3]),
+        "--velocity", ",".join(f"{v:g}" for v in ball[3:6]),
+        "--spin", ",".join(f"{v:g}" for v in ball[6:9]),
+        "--target", ",".join(f"{v:g}" for v in TOPSPIN.request().target),
+        "--time", f"{TOPSPIN.request().flight_time:g}",
+        "--noise-mm", "0", "--dropout", "0", "--compute-ms", "300", "--no-progress",
+        "--json", str(out),
+    ])  # fmt: skip
+    printed = capsys.readouterr().out
+    document = json.loads(out.read_text())
+    replans = document["replans"]
+    dropped = [r for r in replans if r["status"].startswith("dropped")]
+    assert dropped and document["dropped_plans"] == len(dropped)
+    assert "plans dropped" in printed and f"{len(dropped)} plans dropped" in printed
+    freeze = document["replan"]["freeze_s"]
+    for r in dropped:
+        assert r["applied_at"] is None and r["hit_time"] is None
+        found = re.search(
+            r"take effect at ([\d.]+) s, after its freeze time ([\d.]+) s", r["status"]
+        )
+        assert found, r["status"]
+        at, frozen = float(found[1]), float(found[2])
+        assert at == pytest.approx(r["time"] + 0.3, abs=1e-4) and at > frozen
+    applied = [r for r in replans if r["applied_at"] is not None]
+    assert applied and all(r["compute_s"] == 0.3 for r in applied)
+    assert applied[-1]["hit_time"] == document["hit"]["time"]  # the stroke played
+    assert all(r["applied_at"] <= r["hit_time"] - freeze for r in applied)
+    assert document["replan"]["compute_s"] == 0.3
+    assert document["overruns"] == sum(r["overran"] for r in replans) == 0
+    assert code == (0 if document["ok"] else 1)
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan"), 1.5, float("inf")])
+def test_the_compute_budget_is_range_checked(value):
+    with pytest.raises(PlayerConfigError, match=r"compute_s .* is outside \[0, 1\] s"):
+        PlayerConfig(compute_s=value)
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "1001"])
+def test_play_refuses_a_bad_compute_budget_in_one_line(value, capsys):
+    ball = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5"]
+    code = main(["play", *ball, "--target", "0.9,-0.3", "--time", "0.45", "--compute-ms", value])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"--compute-ms {value}" in err and "[0, 1000] ms" in err
+
+
+def test_evaluate_refuses_a_bad_compute_budget_in_one_line(tmp_path, capsys):
+    code = main(["evaluate", "--data", "rallies", "--out", str(tmp_path / "e"),
+                 "--noise-mm", "3", "--compute-ms", "-1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "--compute-ms -1" in err and "[0, 1000] ms" in err
