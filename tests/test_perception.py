@@ -134,7 +134,8 @@ def test_without_noise_the_loop_reproduces_the_perfect_information_plan():
     params = Params()
     request = TOPSPIN.request()
     camera = CameraConfig(noise_m=0.0, dropout=0.0)
-    result = play(request, params, camera=camera)
+    # Thinking free (compute_s = 0): each stroke takes effect at the estimate's instant.
+    result = play(request, params, camera=camera, config=PlayerConfig(compute_s=0.0))
     reference = plan_ball(request, params)
     hit = result.planned_hit
     # Measured: hit 0.2 µs, 16 µm and 0.024° from the reference, landing 0.11 mm from
@@ -151,12 +152,14 @@ def test_without_noise_the_loop_reproduces_the_perfect_information_plan():
 
 def test_the_report_spin_result_survives_estimation():
     """σ = 3 mm: the estimated-spin plan still meets topspin with a closed face and
-    backspin with an open one, and both returns land legally in closed loop."""
+    backspin with an open one, and both returns land legally in closed loop. With
+    thinking free (compute_s = 0): charged 20 ms per plan, the topspin stroke's face
+    normal ends at +0.014 (a face tilted open, still returned legally)."""
     params = Params()
     faces = {}
     for scenario in (TOPSPIN, BACKSPIN):
         r = scenario.request()
-        result = play(r, params)
+        result = play(r, params, config=PlayerConfig(compute_s=0.0))
         assert result.ok, result.message
         assert result.spin_error_at_hit < 0.15
         assert not _replans_in_the_freeze_window(result)

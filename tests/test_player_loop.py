@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_tt.app.cli import main
-from drake_tt.control.player import play
+from drake_tt.control.player import PlayerConfig, play
 from drake_tt.core.params import Params
 from drake_tt.perception.camera import BallCamera, CameraConfig, CameraConfigError
 from drake_tt.perception.estimator import BallEstimator
@@ -27,7 +27,8 @@ def test_a_lob_landing_late_is_played_until_its_planned_landing():
     """Asked for 2 s of flight, the planner's best lob lands ~1.8 s after a hit at
     ~0.88 s: 2.7 s into the run, after the loop's former fixed 2.5 s end."""
     camera = CameraConfig(noise_m=0.0, dropout=0.0)
-    result = play(BallRequest(LOB_STATE, np.array([0.9, -0.3]), 2.0), Params(), camera=camera)
+    request = BallRequest(LOB_STATE, np.array([0.9, -0.3]), 2.0)
+    result = play(request, Params(), camera=camera, config=PlayerConfig(compute_s=0.02))
     assert result.hit is not None and result.landing is not None, result.message
     assert result.landing.time > 2.5
     assert result.ok, result.message
@@ -117,6 +118,10 @@ def test_the_play_json_schema_catches_a_wrong_field(tmp_path):
         (("arm", "unknown_field"), 1),
         (("hit", "time"), "0.9"),
         (("replans", 0, "solve_time_s"), -1.0),
+        (("replans", 0, "applied_at"), "soon"),
+        (("replans", 0, "overran"), None),
+        (("replan", "compute_s"), -0.02),
+        (("dropped_plans",), -1),
         (("camera", "dropout"), 2.0),
         (("landing", "error_m"), -0.1),
         (("estimate", "history", 0, "std"), [0.0] * 8),
