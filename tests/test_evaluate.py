@@ -98,6 +98,7 @@ def test_the_same_settings_resume_and_play_nothing(played, tmp_path, capsys):
         ("--target", ["--target", "0.5,0.1"]),
         ("--time", ["--time", "0.5"]),
         ("--noise-mm", ["--noise-mm", "3"]),
+        ("--compute-ms", ["--compute-ms", "20"]),
         ("--cell", ["--cell", "kr6_rail"]),
         ("--params", ["--params", "long_pips"]),
         ("--seed", ["--seed", "8"]),

@@ -57,6 +57,10 @@ from drake_tt.sim.simulator import (
     resolving_max_step,
 )
 
+# The nominal ball the planner is warmed up with before play (the report's topspin rally
+# ball): any ball the planner returns would do; it only has to exercise every program.
+WARM_UP_BALL = np.array([1.2, 0.1, 0.3, -4.5, 0.0, 1.5, 0.0, -60.0, 0.0])
+
 # How long play() runs: until the return's planned landing plus LANDING_MARGIN_S (the
 # judge needs the first table contact after the hit, which a plan off by a few ms still
 # reaches well inside it), or until the ball's run ends (floor, net, rest); before any
@@ -184,6 +188,16 @@ class BallPlanner(LeafSystem):
         self.DeclareVectorOutputPort(
             "desired_acceleration", BasicVector(n), self._Acceleration, deps
         )
+
+    def warm_up(self) -> None:
+        """Plans one nominal ball and its stroke before the ball is in play, as a real
+        system does before a rally: the compiled kernels load, the programs and the plants
+        are built, so that the first plan in play costs what a re-plan costs. Nothing of
+        it is kept, and it sees nothing of the ball to be played."""
+        request = BallRequest(WARM_UP_BALL, self.target, self.flight_time)
+        ball = plan_ball(request, self.params, options=self.options)
+        if ball.hit is not None:
+            plan_arm(ball.hit, self.kinematics, options=self.arm_options, params=self.params)
 
     def _reference(self, trajectory, t: float):
         """q, q̇, q̈ of the stroke at t (held at its ends; home at rest before any)."""
@@ -479,6 +493,7 @@ def play(
     started = time.perf_counter()
     camera, config = camera or CameraConfig(), config or PlayerConfig()
     loop = build_player(params, target, flight_time, cell, camera, config, filter_config, view=view)
+    loop.planner.warm_up()
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     plant = loop.scene.plant

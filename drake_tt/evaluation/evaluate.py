@@ -63,6 +63,7 @@ COMPARED_SETTINGS = {
     "target": "target",
     "flight_time_s": "flight_time",
     "noise_m": "noise_m",
+    "compute_s": "compute_s",
     "params_sha256": "params",
 }
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
@@ -289,6 +290,7 @@ def run_settings(config: EvaluateConfig, data_file: Path, cell, params: Params) 
         "target": [float(v) for v in config.target],
         "flight_time_s": float(config.flight_time),
         "noise_m": float(config.noise_m),
+        "compute_s": None if config.compute_s is None else float(config.compute_s),
         "params": config.params,
         "params_sha256": _sha256_of(dataclasses.asdict(params)),
     }
