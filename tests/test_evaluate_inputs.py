@@ -6,6 +6,8 @@ data file's checks."""
 import json
 import math
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -201,10 +203,21 @@ def test_a_cell_the_workers_cannot_build_is_refused_before_ray(tmp_path, capsys)
 
 
 @pytest.mark.parametrize("address", ["bogus", "auto", "127.0.0.1:1", "localhost:99999"])
-def test_a_bad_address_is_one_line_within_seconds(tmp_path, capsys, monkeypatch, address):
+def test_a_bad_address_is_one_line_within_seconds(tmp_path, address):
+    """In a process of its own: a Ray that another test started in this one would be
+    found by "auto" (ray.init joins the Ray already running in the process)."""
     pytest.importorskip("ray")
-    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "ray"))  # "auto" finds no cluster here
-    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    env = {**os.environ, "RAY_TMPDIR": str(tmp_path / "ray")}  # "auto" finds no cluster here
+    env.pop("RAY_ADDRESS", None)
+    argv = ["evaluate", "--data", "rallies", "--sample", "2", "--out", str(tmp_path / "out"),
+            "--workers", "1", "--no-progress", "--address", address]  # fmt: skip
     started = time.perf_counter()
-    _one_line(capsys, "--address", "--address", address, out=tmp_path / "out")
-    assert time.perf_counter() - started < 10.0
+    run = subprocess.run(
+        [sys.executable, "-m", "drake_tt", *argv], capture_output=True, text=True, env=env,
+        cwd=tmp_path, timeout=60,
+    )  # fmt: skip
+    elapsed = time.perf_counter() - started
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.count("\n") == 1 and "--address" in run.stderr, run.stderr
+    assert "Traceback" not in run.stderr and run.stdout == ""
+    assert elapsed < 15.0  # a fresh interpreter's imports included
