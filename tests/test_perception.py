@@ -118,12 +118,18 @@ def test_the_player_diagram_has_named_systems_and_ports():
         assert system in dot
 
 
+# The documented freeze window (docs/player.md): no new stroke in the last 0.1 s before
+# the hit. Held as a number, not read from the config, so that shrinking the setting fails.
+FREEZE_S = 0.1
+
+
 def _replans_in_the_freeze_window(result) -> list[float]:
-    """Times of the re-plans made less than ``freeze_s`` before the planned hit of the
-    stroke being played (there must be none: no new stroke in the last 0.1 s)."""
+    """Times of the re-plans made less than FREEZE_S before the planned hit of the stroke
+    being played (there must be none)."""
+    assert result.config.freeze_s == pytest.approx(FREEZE_S)
     late, planned_hit = [], None
     for r in result.replans:
-        if planned_hit is not None and r.time > planned_hit - result.config.freeze_s:
+        if planned_hit is not None and r.time > planned_hit - FREEZE_S:
             late.append(r.time)
         if r.handed_over:
             planned_hit = r.hit_time
@@ -164,7 +170,7 @@ def test_the_report_spin_result_survives_estimation():
         assert result.spin_error_at_hit < 0.15
         assert not _replans_in_the_freeze_window(result)
         handed = [r for r in result.replans if r.handed_over]
-        assert handed[-1].time <= result.hit.time - result.config.freeze_s
+        assert handed[-1].time <= result.hit.time - FREEZE_S
         faces[scenario.name] = result.planned_hit.racket_normal[2]
     assert faces["topspin"] < 0.0 < faces["backspin"]
 

@@ -136,9 +136,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 2
-        if getattr(args, "json", None) in common.STDOUT_PATHS:
+        if common.names_stdout(getattr(args, "json", None)):
             # Native output is sent to stderr (above): opening /dev/stdout would follow it.
             args.json = "-"
+        for option in ("html", "out", "plot"):
+            if common.names_stdout(getattr(args, option, None)):
+                raise UsageError(
+                    f"--{option}: standard output is only for --json (give '-'); give a file path"
+                )
         began = time.perf_counter()
         code = COMMANDS[args.command].run(args)
         sys.stdout.flush()

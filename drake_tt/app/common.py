@@ -101,6 +101,23 @@ def add_verbosity(parser: argparse.ArgumentParser, top: bool = False) -> None:
 STDOUT_PATHS = frozenset({"/dev/stdout", "/dev/fd/1", "/proc/self/fd/1"})
 
 
+def names_stdout(path: str | None) -> bool:
+    """Whether ``path`` names the process's standard output: one of :data:`STDOUT_PATHS`
+    however spelt (``/dev//stdout``, ``/dev/./stdout``), or a link to one."""
+    import os
+
+    if not path or path == "-":
+        return False
+    p = os.path.normpath(path)
+    for _ in range(10):  # links to links, but no loop
+        if p in STDOUT_PATHS or p == f"/proc/{os.getpid()}/fd/1":
+            return True
+        if not os.path.islink(p):
+            return False
+        p = os.path.normpath(os.path.join(os.path.dirname(p), os.readlink(p)))
+    return False
+
+
 def vector(length: int, max_norm: float | None = None, quantity: str = "", unit: str = ""):
     def parse(text: str) -> np.ndarray:
         parts = text.split(",")

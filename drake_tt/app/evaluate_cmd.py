@@ -139,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("evaluate needs Ray: pip install 'drake_tt[cluster]'") from None
     from drake_tt.evaluation.evaluate import EvaluateConfig, EvaluateError, evaluate
 
+    if not args.out.strip():
+        raise UsageError("--out: the folder is empty; give a folder to write the run into")
     config = EvaluateConfig(
         data=args.data, out=args.out, sample=args.sample, seed=args.seed,
         cell=args.cell or "kr6", target=tuple(float(v) for v in args.target),

@@ -110,11 +110,21 @@ def add_parser(sub) -> None:
     common.add_params(flight_)
 
 
-def _check_out(out: str | None, data: list[str]) -> None:
-    """--out must be writable and none of the --data files (by path or by inode)."""
+def _check_out(out: str | None, data: list[str], params: str | None = None) -> None:
+    """--out must be writable and none of the --data files nor the --params file (by path
+    or by inode): the fit writes only what it fits, so an --out that is --params would lose
+    the file's other sections."""
     if out is None:
         return
     full = os.path.realpath(out)
+    if params is not None and os.path.exists(params):
+        if full == os.path.realpath(params) or (
+            os.path.exists(out) and os.path.samefile(out, params)
+        ):
+            raise UsageError(
+                f"--out {out!r} is the --params file: the fit writes only the fitted "
+                "coefficients, so its other sections would be lost; give another file"
+            )
     for path in data:
         same = full == os.path.realpath(path)
         if not same and os.path.exists(out) and os.path.exists(path):
@@ -156,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.what == "flight" and not 1 <= args.iterations <= 1000:
         raise UsageError(f"--iterations {args.iterations} is outside [1, 1000]")
-    _check_out(args.out, args.data)
+    _check_out(args.out, args.data, args.params)
     params = load_params(args.params)
     if args.what == "racket":
         return _racket(args, params)

@@ -167,6 +167,14 @@ def run(args: argparse.Namespace) -> int:
     common.check_target(args.target, params)
     common.check_outputs(args)
     common.check_writable(args.plot, "--plot")
+    if args.plot is not None:
+        import os
+
+        kinds = (".png", ".pdf", ".svg")
+        if os.path.splitext(args.plot)[1].lower() not in kinds:
+            raise UsageError(
+                f"--plot {args.plot!r}: the file's extension must be one of {', '.join(kinds)}"
+            )
     try:
         camera = CameraConfig(
             rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,

@@ -49,6 +49,7 @@ from drake_tt.output.serialize import (
     software_versions,
     volume_retries,  # noqa: F401  (the results file's readers use it from here)
 )
+from drake_tt.perception.camera import MAX_SEED
 
 CRASH_HOOK = "DRAKE_TT_EVALUATE_CRASH"  # tests: "id[:marker],..." makes a worker die
 RESULTS_FILE = "results.jsonl"
@@ -94,6 +95,12 @@ class EvaluateConfig:
     workers: int = 2
     address: str | None = None
     retries: int = 2
+
+
+def camera_seed(shot_id: int) -> int:
+    """The camera's seed for a shot: its id folded into the seed's range (ids are any
+    integers; a seed is 0 … 2^32 − 1), the same for the same id on every run."""
+    return int(shot_id) % (MAX_SEED + 1)
 
 
 def shot_outcome(kinematics, params: Params, state, target, flight_time, noise_m=0.0, seed=0,
@@ -166,7 +173,7 @@ class ShotWorker:
         _crash_if_asked(shot_id, self.crash)
         try:
             outcome = shot_outcome(self.kinematics, self.params, state, self.target,
-                                   self.flight_time, self.noise_m, seed=shot_id,
+                                   self.flight_time, self.noise_m, seed=camera_seed(shot_id),
                                    compute_s=self.compute_s)  # fmt: skip
         except Exception as err:  # the shot's own failure, recorded with its cause
             outcome = shot_error_json(_reason(err))
@@ -287,10 +294,11 @@ def run_settings(config: EvaluateConfig, data_file: Path, cell, params: Params) 
         "seed": config.seed,
         "cell": config.cell,
         "cell_sha256": _cell_sha256(cell),
-        "target": [float(v) for v in config.target],
+        # + 0.0: -0.0 and 0.0 are one setting (and would hash apart)
+        "target": [float(v) + 0.0 for v in config.target],
         "flight_time_s": float(config.flight_time),
-        "noise_m": float(config.noise_m),
-        "compute_s": None if config.compute_s is None else float(config.compute_s),
+        "noise_m": float(config.noise_m) + 0.0,
+        "compute_s": None if config.compute_s is None else float(config.compute_s) + 0.0,
         "params": config.params,
         "params_sha256": _sha256_of(dataclasses.asdict(params)),
     }

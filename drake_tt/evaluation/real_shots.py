@@ -68,6 +68,14 @@ def to_world(record: dict) -> np.ndarray:
     )  # fmt: skip
 
 
+def _finite(value) -> bool:
+    """Finite as a float (an integer too large for one is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -123,7 +131,7 @@ def read_shot_file(path: str | Path) -> ShotFile:
         for key in STATE_FIELDS:
             if not _is_number(record[key]):
                 raise ValueError(f"{at} (id {shot_id}): {key} {record[key]!r} is not a number")
-        bad = [key for key in STATE_FIELDS if not math.isfinite(record[key])]
+        bad = [key for key in STATE_FIELDS if not _finite(record[key])]
         if bad:
             reason = f"non-finite {bad[0]}"
             skipped[reason] = skipped.get(reason, 0) + 1

@@ -54,6 +54,8 @@ class CameraConfig:
     seed: int = 0
 
     def __post_init__(self):
+        # -0.0 passes the range check but numpy refuses a negative-signed scale
+        object.__setattr__(self, "noise_m", self.noise_m + 0.0)
         checks = [
             ("rate_hz", self.rate_hz, 10.0, 2000.0, "Hz"),
             ("noise_m", self.noise_m, 0.0, 0.1, "m"),

@@ -334,6 +334,17 @@ def validate_cell(cell: RobotCell) -> None:
             f"{where}: gains must be finite with kp > 0, kd > 0, ki >= 0, "
             f"got kp {gains.kp}, kd {gains.kd}, ki {gains.ki}"
         )
+    for name, value in (("kp", gains.kp), ("kd", gains.kd), ("ki", gains.ki)):
+        if value > MAX_GAIN:
+            raise CellError(
+                f"{where}: gains.{name} {value:.3g} is outside [0, {MAX_GAIN:g}] (a stiffer "
+                "loop needs integrator steps too short to simulate)"
+            )
+
+
+# The largest PID gain a cell may set (1/s^2 for kp): the shipped cells use kp 900, kd 60;
+# kp 1e7 already takes the closed loop 5 s of integration, 1e300 never ends.
+MAX_GAIN = 1e5
 
 
 # The frames a cell names, and the model (field) each must belong to.

@@ -298,7 +298,13 @@ def _cell_reach(source: str, name: str) -> CellReach | None:
     path = cell.model_path(cell.reach_map)
     if not path.is_file():
         raise CellError(f"cell {cell.label}: reach_map {cell.reach_map!r} is not a file")
-    reach_map = ReachMap.load(path)
+    try:
+        reach_map = ReachMap.load(path)
+    except (OSError, ValueError, KeyError, EOFError) as err:  # not an .npz of a reach map
+        raise CellError(
+            f"cell {cell.label}: reach_map {cell.reach_map!r} is not a reachability map "
+            f"({type(err).__name__}: {str(err).splitlines()[0] if str(err) else 'unreadable'})"
+        ) from None
     if reach_map.models_sha256 != models_sha256(cell):
         raise CellError(
             f"cell {cell.label}: reach_map {cell.reach_map} was built for other models; "
