@@ -293,7 +293,7 @@ def checked_ball_state(args: argparse.Namespace, params) -> np.ndarray:
 
 
 def add_ball_state(parser: argparse.ArgumentParser) -> None:
-    from drake_tt.sim.simulator import MAX_BALL_SPEED, MAX_SPIN
+    from drake_tt.core.params import MAX_BALL_SPEED, MAX_SPIN
 
     parser.add_argument(
         "--position",

@@ -13,7 +13,7 @@ from drake_tt.robot.cell import load_cell
 
 
 def add_parser(sub) -> None:
-    from drake_tt.sim.simulator import MAX_RACKET_SPEED
+    from drake_tt.core.params import MAX_RACKET_SPEED
 
     parser = sub.add_parser(
         "simulate",
