@@ -38,6 +38,12 @@ SPINS = {
 }
 
 
+# This benchmark's committed figures were measured with thinking free (each stroke applied
+# at the instant of its estimate); it keeps that mode, recorded in its result, until it is
+# re-run with compute time charged (the player's default).
+COMPUTE_S = 0.0
+
+
 def _play_job(job):
     from drake_tt.control.player import PlayerConfig, play
     from drake_tt.perception.camera import CameraConfig
@@ -45,7 +51,8 @@ def _play_job(job):
     state, target, flight_time, noise_mm, replanning, seed = job
     camera = CameraConfig(noise_m=noise_mm * 1e-3, seed=seed)
     request = BallRequest(state, target, flight_time)
-    result = play(request, Params(), camera=camera, config=PlayerConfig(replan=replanning))
+    config = PlayerConfig(replan=replanning, compute_s=COMPUTE_S)
+    result = play(request, Params(), camera=camera, config=config)
     return {
         "ok": result.ok,
         "message": result.message,
@@ -159,11 +166,14 @@ def main(argv=None) -> int:
             "n": len(errors),
             "legal": sum(results[("spin", name, s)]["ok"] for s in range(seeds)),
         }
-        print(
-            f"  spin error at the hit, {name}: mean {spin[name]['mean']:.1%}, max "
-            f"{spin[name]['max']:.1%} over {len(errors)} seeds",
-            flush=True,
-        )
+        if errors:
+            print(
+                f"  spin error at the hit, {name}: mean {spin[name]['mean']:.1%}, max "
+                f"{spin[name]['max']:.1%} over {len(errors)} seeds",
+                flush=True,
+            )
+        else:
+            print(f"  spin error at the hit, {name}: no seed struck the ball", flush=True)
     replanning = [results[("shot", i, 3.0, True)] for i in playable]
     once = [results[("shot", i, 3.0, False)] for i in playable]
     sweep = {}
@@ -191,6 +201,7 @@ def main(argv=None) -> int:
     document = {
         **stamp(),
         "quick": args.quick,
+        "compute_s": COMPUTE_S,  # the compute time charged per plan (0: thinking free)
         "camera_default": {"rate_hz": 150.0, "noise_m": 0.003, "latency_s": 0.02, "dropout": 0.02},
         "spin_error_at_hit": spin,
         "real_shots": {
