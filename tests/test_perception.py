@@ -179,7 +179,7 @@ def test_cli_play_writes_its_json_and_exits_2_on_bad_input(tmp_path, capsys):
     out = tmp_path / "play.json"
     ball = ["--position", "1.2,0.1,0.3", "--velocity", "-4.5,0,1.5", "--spin", "0,150,0"]
     code = main(["play", *ball, "--target", "0.9,-0.3", "--time", "0.45", "--plan-once",
-                 "--json", str(out)])  # fmt: skip
+                 "--compute-ms", "20", "--json", str(out)])  # fmt: skip
     capsys.readouterr()  # the run's progress lines
     data = json.loads(out.read_text())
     # Planned once, from the first confident estimate (spin still unknown): the exit
