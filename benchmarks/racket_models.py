@@ -1,6 +1,7 @@
-"""The racket maps against measured bounces (issue #16's table): the shipped tt_rackets slice
-(data/tt_rackets; Gossard 2026, MIT) scored with the report's constant map, the best constant
-map per racket, and the fitted presets — in-sample and 5-fold cross-validated.
+"""The racket maps against measured bounces (the targets' table in docs/models.md): the
+shipped tt_rackets slice (data/tt_rackets; Gossard 2026, MIT) scored with the report's
+constant map, the best constant map per racket, and the fitted presets — in-sample and
+5-fold cross-validated.
 
     python -m benchmarks.racket_models [--write-presets]
 
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     def mean(key, field, group):
         return statistics.fmean(r[key][field] for r in group)
 
-    # The default preset on the short-pips racket too (the issue's first two rows).
+    # The default preset on the short-pips racket too (the first two rows of the targets' table).
     default = Params()
     for r in default_group:
         r["default_preset"] = racket_errors(shipped_bounces(r["racket"]), default).to_dict()
