@@ -12,6 +12,10 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
 PAGES = sorted((ROOT / "docs").glob("*.md"))
+# What a user reads besides the pages: the shipped presets' and data folders' texts.
+SHIPPED_TEXTS = sorted((ROOT / "drake_tt" / "core" / "presets").glob("*.toml")) + sorted(
+    (ROOT / "data").rglob("README.md")
+)
 
 
 def python_blocks(text: str) -> list[str]:
@@ -34,7 +38,7 @@ def test_the_readme_is_a_short_front_page():
     assert "make demo" in README and "make test" in README and "pip install -e ." in README
 
 
-@pytest.mark.parametrize("path", [ROOT / "README.md", *PAGES], ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [ROOT / "README.md", *PAGES, *SHIPPED_TEXTS], ids=lambda p: p.name)
 def test_user_docs_speak_of_the_project_only(path):
     text = path.read_text()
     assert not re.search(r"\bissues? ?#?\d+", text, flags=re.I), "an issue number"
