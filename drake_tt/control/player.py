@@ -60,6 +60,7 @@ from drake_tt.sim.simulator import (
 # The nominal ball the planner is warmed up with before play (the report's topspin rally
 # ball): any ball the planner returns would do; it only has to exercise every program.
 WARM_UP_BALL = np.array([1.2, 0.1, 0.3, -4.5, 0.0, 1.5, 0.0, -60.0, 0.0])
+_WARMED: set = set()  # the (cell, params, options) planners of this process were warmed for
 
 # How long play() runs: until the return's planned landing plus LANDING_MARGIN_S (the
 # judge needs the first table contact after the hit, which a plan off by a few ms still
@@ -193,7 +194,12 @@ class BallPlanner(LeafSystem):
         """Plans one nominal ball and its stroke before the ball is in play, as a real
         system does before a rally: the compiled kernels load, the programs and the plants
         are built, so that the first plan in play costs what a re-plan costs. Nothing of
-        it is kept, and it sees nothing of the ball to be played."""
+        it is kept, and it sees nothing of the ball to be played. Once per process for a
+        cell, parameters and program settings: a later player finds them warm already."""
+        key = (self.kinematics.cell.label, self.params, self.options, self.arm_options)
+        if key in _WARMED:
+            return
+        _WARMED.add(key)
         request = BallRequest(WARM_UP_BALL, self.target, self.flight_time)
         ball = plan_ball(request, self.params, options=self.options)
         if ball.hit is not None:
