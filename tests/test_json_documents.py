@@ -16,6 +16,7 @@ import pytest
 from jsonschema import Draft202012Validator
 
 from drake_tt.control.closed_loop import ClosedLoopResult
+from drake_tt.control.match import RallyResult, ShotRecord, TargetStrategy
 from drake_tt.control.player import PlayerConfig, PlayResult, Replan
 from drake_tt.control.rally import RallyPlan
 from drake_tt.core.params import Params, params_to_dict
@@ -31,6 +32,7 @@ from drake_tt.planning.robust_types import RobustOptions
 from drake_tt.planning.verification import verify_ball_plan
 from drake_tt.robot.cell import load_cell
 from drake_tt.sim.racket import RacketState
+from drake_tt.sim.rules import NEAR, call_rally
 
 SCHEMAS = Path(__file__).resolve().parent.parent / "docs" / "schema"
 VERSIONS = {
@@ -41,6 +43,7 @@ VERSIONS = {
     "evaluate_row": serialize.EVALUATE_ROW_SCHEMA_VERSION,
     "evaluate_summary": serialize.EVALUATE_SUMMARY_SCHEMA_VERSION,
     "demo": serialize.DEMO_SCHEMA_VERSION,
+    "rally": serialize.RALLY_SCHEMA_VERSION,
 }
 
 
@@ -159,9 +162,34 @@ def results():
         arm_q=arm.q,
         wall_time_s=3.0,
     )
+    # A two-robot rally's result around the same run: its racket event is the near robot's.
+    events = [dataclasses.replace(e, racket=NEAR) if e.kind == "racket" else e for e in run.events]
+    call = call_rally(events, params.geometry, serve=False)
+    assert len(call.shots) == 1 and call.shots[0].legal, call
+    shot = call.shots[0]
+    match = RallyResult(
+        call=call,
+        shots=[
+            ShotRecord(
+                index=0, hitter=NEAR, robot="a", hit=shot.hit, landing=shot.landing, legal=True,
+                racket_position=plan.hit.racket_position, racket_normal=plan.hit.racket_normal,
+                racket_velocity=plan.hit.racket_velocity, target=np.asarray(TOPSPIN.target),
+                planned_landing=plan.landing_position[0:2], landing_error_m=0.02,
+                edge_margin_m=0.3, net_clearance_m=0.1,
+                probability_legal=robust.robust.probability_legal, replans=play.replans,
+                track_started=0.03,
+            )
+        ],
+        serve_state=mean, serve=False, serve_id=None, ball=dataclasses.replace(run, events=events),
+        arm_time=[arm.time, arm.time], arm_q=[arm.q, arm.q], robot_names=("a", "b"),
+        cameras=(CameraConfig(), CameraConfig(seed=1)), config=PlayerConfig(),
+        reality=measured_reality(params).with_seed(7), scenario="rally_kr6_rail.yaml",
+        max_shots=50, seed=0, wall_time_s=4.0, simulated_s=1.5,
+        strategy=TargetStrategy.CENTER, robust_options=RobustOptions(),
+    )  # fmt: skip
     return {
         "plan": plan, "robust": robust, "auto": auto, "verification": verification, "rally": rally,
-        "play": play,
+        "play": play, "match": match,
     }  # fmt: skip
 
 
@@ -211,6 +239,7 @@ def documents(results, tmp_path_factory) -> dict[str, list[dict]]:
         "evaluate_row": rows,
         "evaluate_summary": [summary],
         "demo": [serialize.demo_json([demo_row], "spin_experiment.png", True, "out")],
+        "rally": [serialize.match_json(results["match"])],
     }
 
 

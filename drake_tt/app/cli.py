@@ -22,6 +22,7 @@ from drake_tt.app import (
     fit_cmd,
     plan_cmd,
     play_cmd,
+    rally_cmd,
     simulate_cmd,
 )
 from drake_tt.app.common import UsageError
@@ -34,6 +35,7 @@ COMMANDS = {
     "simulate": simulate_cmd,
     "plan": plan_cmd,
     "play": play_cmd,
+    "rally": rally_cmd,
     "evaluate": evaluate_cmd,
     "demo": demo_cmd,
     "fit": fit_cmd,

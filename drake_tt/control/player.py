@@ -192,6 +192,11 @@ class _PlannerState:
     chosen: tuple | None = None  # (target, flight time) the planner chose (no target given)
     choice: TargetChoice | None = None  # how it chose them
     rejected: bool = False  # the stroke in effect failed its check: re-plan at once
+    # A rally's planner (drake_tt.control.match): the ball it follows (the estimator's
+    # track, 0 before the first), since when, and each earlier ball's (track, start, state).
+    track: int = 0
+    track_started: float = 0.0
+    shots: tuple = ()
 
     def __deepcopy__(self, memo) -> _PlannerState:
         # Drake copies abstract state on every update; nothing in it is changed in place
@@ -301,11 +306,16 @@ class BallPlanner(LeafSystem):
     def _Acceleration(self, context, output):
         output.SetFromVector(self._reference(self._trajectory(context), context.get_time())[2])
 
+    def _stored(self, context) -> _PlannerState:
+        """The planner's state as the update starts from it (a subclass may start a new
+        ball here: :class:`drake_tt.control.match.RallyPlanner`)."""
+        return context.get_abstract_state(self._state).get_value()
+
     def _Update(self, context, state):
-        stored = context.get_abstract_state(self._state).get_value()
+        raw = context.get_abstract_state(self._state).get_value()
         t = context.get_time()
-        old = self._in_effect(stored, t)
-        if old is not stored:  # the stroke in flight took effect since the last update
+        old = self._in_effect(self._stored(context), t)
+        if old is not raw:  # the stroke in flight took effect since the last update
             state.get_mutable_abstract_state(self._state).set_value(old)
         if old.pending is not None or t < old.busy_until:  # a plan or its check in flight
             return

@@ -219,3 +219,51 @@ def plot_play(result, path: str) -> None:
     fig.suptitle(f"drake-tt play: {verdict}; thin purple lines: a new stroke took effect")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# The rally's robots: near, far.
+RALLY_COLORS = ("tab:blue", "tab:orange")
+
+
+def plot_rally(result, params, path: str) -> None:
+    """A rally's ball over the table, shot by shot: from above and from the side, each
+    stretch of the path coloured by the robot that struck it (the serve in grey), every
+    bounce and hit marked, the fault named in the title."""
+    geometry = params.geometry
+    fig, (top, side) = plt.subplots(2, 1, figsize=(9, 7.5), height_ratios=(1.2, 1))
+    draw_table_top(top, geometry)
+    draw_table_side(side, geometry)
+    run = result.ball
+    t, p = run.time, run.position
+    starts = [0.0] + [s.hit.time for s in result.shots] + [float(t[-1]) + 1e-9]
+    for k in range(len(starts) - 1):
+        inside = (t >= starts[k]) & (t <= starts[k + 1])
+        color = "0.55" if k == 0 else RALLY_COLORS[result.shots[k - 1].hitter]
+        top.plot(p[inside, 0], p[inside, 1], "-", color=color, lw=1.1)
+        side.plot(p[inside, 0], p[inside, 2], "-", color=color, lw=1.1)
+    for e in run.events:
+        if e.kind == "table":
+            for ax, j in ((top, 1), (side, 2)):
+                ax.plot(e.position[0], e.position[j], "o", ms=4, mfc="white", color="k")
+        elif e.kind == "racket":
+            color = RALLY_COLORS[e.racket if e.racket is not None else 0]
+            for ax, j in ((top, 1), (side, 2)):
+                ax.plot(e.position[0], e.position[j], "s", ms=5, color=color)
+    names = result.robot_names
+    handles = [Patch(color="0.55", label="serve" if result.serve else "launcher ball")] + [
+        Patch(color=RALLY_COLORS[i], label=f"robot {names[i]}'s shots") for i in range(2)
+    ]
+    top.legend(handles=handles, loc="upper right", fontsize=8)
+    top.set_aspect("equal")
+    top.set_xlim(-2.6, 2.6)
+    top.set_ylim(-1.3, 1.3)
+    side.set_xlim(-2.6, 2.6)
+    side.set_ylim(-0.1, 1.0)
+    top.set_ylabel("y (m)")
+    side.set_xlabel("x (m)")
+    side.set_ylabel("z (m)")
+    end = result.call.reason
+    top.set_title(f"{result.length} shots landed; {end}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

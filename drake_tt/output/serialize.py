@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from drake_tt.control.closed_loop import ClosedLoopResult
+from drake_tt.control.match import RallyResult, ShotRecord
 from drake_tt.control.player import PlayerConfig, PlayResult, Replan
 from drake_tt.control.rally import RallyPlan
 from drake_tt.core.versions import versions
@@ -44,6 +45,7 @@ EVALUATE_SETTINGS_SCHEMA_VERSION = 1  # drake-tt evaluate: OUT/settings.json
 EVALUATE_ROW_SCHEMA_VERSION = 1  # drake-tt evaluate: a line of OUT/results.jsonl
 EVALUATE_SUMMARY_SCHEMA_VERSION = 2  # drake-tt evaluate: OUT/summary.json
 DEMO_SCHEMA_VERSION = 1  # drake-tt demo: OUT/demo.json
+RALLY_SCHEMA_VERSION = 1  # drake-tt rally --json (two robots)
 EXAMPLE_SCHEMA_VERSION = 1  # an example script's result file: these two fields first
 
 
@@ -241,6 +243,51 @@ def rally_json(rally: RallyPlan) -> dict[str, Any]:
     return document
 
 
+def replans_json(replans) -> list[dict[str, Any]]:
+    """A player's re-plans (:class:`drake_tt.control.player.Replan`)."""
+    return [
+        {
+            "time": r.time,
+            "solve_time_s": r.solve_time_s,
+            "status": r.status,
+            "hit_time": r.hit_time,
+            "landing": _list(r.landing),
+            "hit_point": _list(r.hit_point),
+            "applied_at": r.applied_at,
+            "compute_s": r.compute_s,
+            "overran": r.overran,
+            "critical_s": r.critical_s,
+            "check_s": r.check_s,
+            "check_ok": r.check_ok,
+            "ball_path": r.ball_path,
+            "arm_method": r.arm_method,
+            "probability_legal": r.probability_legal,
+        }
+        for r in replans
+    ]
+
+
+def robust_options_json(o) -> dict[str, Any] | None:
+    if o is None:
+        return None
+    return {
+        "confidence": o.confidence, "method": o.method.value,
+        "request_covariance": o.request_covariance,
+    }  # fmt: skip
+
+
+def reality_json(r) -> dict[str, Any] | None:
+    """The simulated racket's and table's errors (:class:`drake_tt.sim.reality.Reality`)."""
+    if r is None:
+        return None
+    return {
+        "seed": r.seed,
+        "racket_residuals": None if r.racket_residuals is None else len(r.racket_residuals),
+        "table_restitution": None if r.table_restitution is None else list(r.table_restitution),
+        "source": r.source,
+    }
+
+
 def play_json(result: PlayResult) -> dict[str, Any]:
     """``drake-tt play --json``: the closed-loop outcome, the estimate against the truth
     over time, every re-plan and the stroke played."""
@@ -304,26 +351,7 @@ def play_json(result: PlayResult) -> dict[str, Any]:
             {"time": t, "position": _list(seen), "true_position": _list(truth)}
             for t, seen, truth in result.detections
         ],
-        "replans": [
-            {
-                "time": r.time,
-                "solve_time_s": r.solve_time_s,
-                "status": r.status,
-                "hit_time": r.hit_time,
-                "landing": _list(r.landing),
-                "hit_point": _list(r.hit_point),
-                "applied_at": r.applied_at,
-                "compute_s": r.compute_s,
-                "overran": r.overran,
-                "critical_s": r.critical_s,
-                "check_s": r.check_s,
-                "check_ok": r.check_ok,
-                "ball_path": r.ball_path,
-                "arm_method": r.arm_method,
-                "probability_legal": r.probability_legal,
-            }
-            for r in result.replans
-        ],
+        "replans": replans_json(result.replans),
         "robust": (
             result.ball_plan.robust.to_dict()
             if result.ball_plan is not None and result.ball_plan.robust is not None
@@ -332,19 +360,85 @@ def play_json(result: PlayResult) -> dict[str, Any]:
         "target_choice": (
             result.target_choice.to_dict() if result.target_choice is not None else None
         ),
-        "robust_options": None if (o := result.robust_options) is None else {
-            "confidence": o.confidence, "method": o.method.value,
-            "request_covariance": o.request_covariance,
-        },
-        "reality": None if (r := result.reality) is None else {
-            "seed": r.seed,
-            "racket_residuals": None if r.racket_residuals is None else len(r.racket_residuals),
-            "table_restitution": None if r.table_restitution is None else list(
-                r.table_restitution),
-            "source": r.source,
-        },
+        "robust_options": robust_options_json(result.robust_options),
+        "reality": reality_json(result.reality),
         "arm": arm_json(result.arm_plan),
         "wall_time_s": result.wall_time_s,
+    })  # fmt: skip
+
+
+# drake-tt rally ----------------------------------------------------------------------
+
+
+def _event_json(e: ContactEvent | None) -> dict[str, Any] | None:
+    return None if e is None else e.as_dict()
+
+
+def shot_json(shot: ShotRecord) -> dict[str, Any]:
+    """One shot of a two-robot rally (:class:`drake_tt.control.match.ShotRecord`)."""
+    return {
+        "index": shot.index,
+        "hitter": shot.robot,
+        "hit": _event_json(shot.hit),
+        "racket": {
+            "position": _list(shot.racket_position),
+            "normal": _list(shot.racket_normal),
+            "velocity": _list(shot.racket_velocity),
+        },
+        "target": _list(shot.target),
+        "planned_landing": _list(shot.planned_landing),
+        "landing": _event_json(shot.landing),
+        "legal": shot.legal,
+        "landing_error_m": shot.landing_error_m,
+        "margins": {
+            "edge_m": shot.edge_margin_m,
+            "net_clearance_m": shot.net_clearance_m,
+            "probability_legal": shot.probability_legal,
+        },
+        "track_started": shot.track_started,
+        "replans": replans_json(shot.replans),
+    }
+
+
+def match_json(result: RallyResult) -> dict[str, Any]:
+    """``drake-tt rally --json``: the rally's setting, every shot and how it ended."""
+    call, camera = result.call, result.cameras[0]
+    names = result.robot_names
+    return stamped(RALLY_SCHEMA_VERSION, {
+        "scenario": result.scenario,
+        "robots": [{"name": n, "end": e} for n, e in zip(names, ("near", "far"), strict=True)],
+        "serve": {
+            "kind": "serve" if result.serve else "launcher",
+            "id": result.serve_id,
+            "state": _list(result.serve_state),
+        },
+        "camera": {
+            "rate_hz": camera.rate_hz,
+            "noise_m": camera.noise_m,
+            "latency_s": camera.latency_s,
+            "dropout": camera.dropout,
+            "seeds": [c.seed for c in result.cameras],
+        },
+        "replan": {
+            "rate_hz": result.config.replan_rate_hz,
+            "freeze_s": result.config.freeze_s,
+            "compute_s": result.config.compute_s,
+        },
+        "strategy": result.strategy.value,
+        "robust_options": robust_options_json(result.robust_options),
+        "reality": reality_json(result.reality),
+        "max_shots": result.max_shots,
+        "end": call.end.value,
+        "fault": None if call.fault is None else call.fault.value,
+        "fault_by": None if call.fault_by is None else names[call.fault_by],
+        "fault_time": call.fault_time,
+        "reason": call.reason,
+        "length": result.length,
+        "shots": [shot_json(s) for s in result.shots],
+        "events": [e.as_dict() for e in result.ball.events],
+        "simulated_s": result.simulated_s,
+        "wall_time_s": result.wall_time_s,
+        "real_time_factor": result.real_time_factor,
     })  # fmt: skip
 
 
@@ -631,7 +725,36 @@ FIELDS: tuple[FieldMap, ...] = (
         "end": ("end",),
     }, omitted=("wall_time_s", "steps")),
     FieldMap(ContactEvent, "simulate", _same("events[].", "kind", "time", "position",
-             "velocity_before", "velocity_after", "spin_before", "spin_after", "detail")),
+             "velocity_before", "velocity_after", "spin_before", "spin_after", "detail"),
+             omitted=("racket",)),
+    FieldMap(ContactEvent, "rally", _same("events[].", "kind", "time", "position",
+             "velocity_before", "velocity_after", "spin_before", "spin_after", "detail",
+             "racket")),
+    FieldMap(RallyResult, "rally", {
+        **_same("", "shots", "max_shots", "reality", "strategy", "robust_options",
+                "simulated_s", "wall_time_s", "scenario"),
+        "call": ("end", "fault", "fault_by", "fault_time", "reason"),
+        "serve_state": ("serve.state",),
+        "serve": ("serve.kind",),
+        "serve_id": ("serve.id",),
+        "ball": ("events",),
+        "robot_names": ("robots",),
+        "cameras": ("camera",),
+        "config": ("replan",),
+        "seed": ("camera.seeds",),
+    }, omitted=("arm_time", "arm_q")),
+    FieldMap(ShotRecord, "rally", {
+        **_same("shots[].", "index", "hit", "landing", "legal", "landing_error_m", "target",
+                "planned_landing", "track_started", "replans"),
+        "hitter": ("shots[].hitter",),
+        "robot": ("shots[].hitter",),
+        "racket_position": ("shots[].racket.position",),
+        "racket_normal": ("shots[].racket.normal",),
+        "racket_velocity": ("shots[].racket.velocity",),
+        "edge_margin_m": ("shots[].margins.edge_m",),
+        "net_clearance_m": ("shots[].margins.net_clearance_m",),
+        "probability_legal": ("shots[].margins.probability_legal",),
+    }),
     FieldMap(BallPlan, "plan", {
         **_same("", "status", "message", "hit", "knots", "violated_constraints",
                 "evaluations", "solver_status"),

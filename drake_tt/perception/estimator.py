@@ -529,7 +529,7 @@ class BallEstimator(LeafSystem):
         config = config or FilterConfig()
         self.params, self.camera, self.config = params, camera, config
         self._detection = self.DeclareVectorInputPort("detection", 5)
-        initial = _EstimatorState(BallFilter(params, camera.noise_m, config))
+        initial = self._initial_state(BallFilter(params, camera.noise_m, config))
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
         offset = min(1e-4, 0.1 * camera.period)
         self.DeclarePeriodicUnrestrictedUpdateEvent(camera.period, offset, self._Update)
@@ -539,6 +539,9 @@ class BallEstimator(LeafSystem):
         self.DeclareVectorOutputPort(
             "covariance", BasicVector(81), self._Covariance, {self.all_state_ticket()}
         )
+
+    def _initial_state(self, ball_filter: BallFilter) -> _EstimatorState:
+        return _EstimatorState(ball_filter)
 
     def _Update(self, context, state):
         old = context.get_abstract_state(self._state).get_value()

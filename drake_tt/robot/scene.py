@@ -42,6 +42,23 @@ class Scene:
     robot: tuple[ModelInstanceIndex, ...] = ()
 
 
+PEDESTAL_COLOR = np.array([0.3, 0.3, 0.32, 1.0])
+
+
+def pedestal(cell: RobotCell) -> tuple[RigidTransform, Box] | None:
+    """The pedestal drawn under the cell's base (under the whole rail with one), floor to
+    base, in W: its pose and box; None when the cell has none."""
+    if cell.pedestal_width <= 0.0:
+        return None
+    floor_z = TableGeometry().floor_height
+    x, y, top = cell.base_position
+    top -= 0.13 if cell.has_rail else 0.0  # the rail's beam (models/linear_axis.urdf)
+    height = top - floor_z
+    length = cell.pedestal_length or cell.pedestal_width
+    X = RigidTransform(np.array([x, y, floor_z + 0.5 * height]))
+    return X, Box(cell.pedestal_width, length, height)
+
+
 def _load(plant: MultibodyPlant, cell: RobotCell) -> dict[str, ModelInstanceIndex]:
     parser = Parser(plant)
     parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
@@ -52,20 +69,9 @@ def _load(plant: MultibodyPlant, cell: RobotCell) -> dict[str, ModelInstanceInde
     (instances["racket"],) = parser.AddModels(str(cell.model_path(cell.racket_model)))
     (instances["table"],) = parser.AddModels(str(cell.model_path(cell.table_model)))
     weld_models(plant, cell, {f"{key}_model": model for key, model in instances.items()})
-    if cell.pedestal_width > 0.0 and plant.geometry_source_is_registered():
-        # The pedestal under the base (under the whole rail with one), floor to base.
-        floor_z = TableGeometry().floor_height
-        x, y, top = cell.base_position
-        top -= 0.13 if cell.has_rail else 0.0  # the rail's beam (models/linear_axis.urdf)
-        height = top - floor_z
-        length = cell.pedestal_length or cell.pedestal_width
-        plant.RegisterVisualGeometry(
-            plant.world_body(),
-            RigidTransform(np.array([x, y, floor_z + 0.5 * height])),
-            Box(cell.pedestal_width, length, height),
-            "pedestal",
-            np.array([0.3, 0.3, 0.32, 1.0]),
-        )
+    box = pedestal(cell)
+    if box is not None and plant.geometry_source_is_registered():
+        plant.RegisterVisualGeometry(plant.world_body(), *box, "pedestal", PEDESTAL_COLOR)
     return instances
 
 

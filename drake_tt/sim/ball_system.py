@@ -43,7 +43,9 @@ class BallSimulator(LeafSystem):
     Abstract state: a :class:`BallLog` (mode and events), read with :meth:`log`.
 
     Input port ``racket_state`` (13, optional — leave unconnected for no racket): the racket
-    frame's pose and velocity, laid out as in :class:`RacketState`.
+    frame's pose and velocity, laid out as in :class:`RacketState`. With ``rackets`` > 1
+    (two robots at one table) the further rackets come in on ``racket_state_1``, ... and
+    every racket event names its racket (:attr:`ContactEvent.racket`: the port's index).
 
     Output port ``ball_state`` (9): the continuous state.
 
@@ -65,7 +67,11 @@ class BallSimulator(LeafSystem):
     """
 
     def __init__(
-        self, params: Params, step_bound: float | None = 1e-3, reality: Reality | None = None
+        self,
+        params: Params,
+        step_bound: float | None = 1e-3,
+        reality: Reality | None = None,
+        rackets: int = 1,
     ):
         """``step_bound`` (s): a no-op periodic event at this period keeps every
         integrator step this short even in a Simulator whose maximum step was left at
@@ -73,8 +79,10 @@ class BallSimulator(LeafSystem):
         :func:`~drake_tt.sim.runs.resolving_max_step` for faster rackets). ``None``
         leaves the step to the integrator's settings. ``reality``: the measured errors
         of the racket and table maps, drawn at every hit and bounce (None: the model's
-        maps exactly)."""
+        maps exactly). ``rackets``: how many racket inputs (1 or 2)."""
         super().__init__()
+        if rackets not in (1, 2):
+            raise ValueError(f"rackets must be 1 or 2, got {rackets}")
         self._reality = reality
         if step_bound is not None:
             self.DeclarePeriodicPublishEvent(step_bound, 0.0, self._StepBound)
@@ -85,7 +93,9 @@ class BallSimulator(LeafSystem):
         self._radius = params.ball.radius
         self.DeclareContinuousState(BALL_STATE_SIZE)
         self._log_index = self.DeclareAbstractState(AbstractValue.Make(BallLog()))
-        self._racket_port = self.DeclareVectorInputPort("racket_state", RACKET_STATE_SIZE)
+        names = ["racket_state"] + [f"racket_state_{i}" for i in range(1, rackets)]
+        self._racket_ports = [self.DeclareVectorInputPort(n, RACKET_STATE_SIZE) for n in names]
+        self._label_rackets = rackets > 1
         self.DeclareVectorOutputPort(
             "ball_state",
             BasicVector(BALL_STATE_SIZE),
@@ -110,7 +120,14 @@ class BallSimulator(LeafSystem):
             BallMode.ROLLING: [net, leave, rest],
             BallMode.ENDED: [],
         }
-        self._racket_witness = witness("racket", self._RacketGuard, self._OnRacket)
+        self._racket_witnesses = [
+            witness(
+                "racket" if i == 0 else f"racket_{i}",
+                lambda context, i=i: self._RacketGuard(context, i),
+                lambda context, event, state, i=i: self._OnRacket(context, event, state, i),
+            )
+            for i in range(rackets)
+        ]
 
     @property
     def params(self) -> Params:
@@ -119,8 +136,8 @@ class BallSimulator(LeafSystem):
     def _StepBound(self, context):
         return EventStatus.DidNothing()
 
-    def get_racket_input_port(self):
-        return self._racket_port
+    def get_racket_input_port(self, index: int = 0):
+        return self._racket_ports[index]
 
     def set_ball_state(self, context: Context, state: np.ndarray) -> None:
         """Sets the ball's state and clears its log (the mode is found at initialisation)."""
@@ -169,9 +186,13 @@ class BallSimulator(LeafSystem):
     def DoGetWitnessFunctions(self, context):
         mode = self._mode(context)
         witnesses = self._witnesses[mode]
-        if mode != BallMode.ENDED and self._racket_port.HasValue(context):
-            return witnesses + [self._racket_witness]
-        return witnesses
+        if mode == BallMode.ENDED:
+            return witnesses
+        return witnesses + [
+            w
+            for w, port in zip(self._racket_witnesses, self._racket_ports, strict=True)
+            if port.HasValue(context)
+        ]
 
     # -- guards -----------------------------------------------------------------------
 
@@ -190,8 +211,8 @@ class BallSimulator(LeafSystem):
         # Triggers when p_z − r = z_floor.
         return self._state(context)[2] - self._radius - self._params.geometry.floor_height
 
-    def _RacketGuard(self, context) -> float:
-        centre, normal = RacketState.face_of(self._racket_port.Eval(context))
+    def _RacketGuard(self, context, index: int = 0) -> float:
+        centre, normal = RacketState.face_of(self._racket_ports[index].Eval(context))
         distance, _, _ = disc_distance(
             self._state(context)[0:3], centre, normal, self._params.racket.radius
         )
@@ -234,15 +255,17 @@ class BallSimulator(LeafSystem):
         x = self._state(context)
         log = self.log(context)
         changed = False
-        if self._racket_port.HasValue(context):
-            racket = RacketState.from_vector(self._racket_port.Eval(context))
+        for index, port in enumerate(self._racket_ports):
+            if changed or not port.HasValue(context):
+                continue
+            racket = RacketState.from_vector(port.Eval(context))
             gap = self._blade_gap(x[0:3], racket)
             if gap < -TOUCHING:
                 raise SimulationError(
                     f"the ball starts {(self._radius + gap) * 1e3:.1f} mm from the blade, inside it"
                 )
             if gap <= TOUCHING:
-                hit = self._racket_reset(time, x, log, racket, only_approaching=True)
+                hit = self._racket_reset(time, x, log, racket, True, index)
                 if hit is not None:
                     (x, log), changed = hit, True
         if not changed and self._table.gap(x[0:3]) <= TOUCHING:
@@ -275,10 +298,16 @@ class BallSimulator(LeafSystem):
         return distance - self._radius
 
     def _racket_reset(
-        self, time: float, x: np.ndarray, log: BallLog, racket: RacketState, only_approaching
+        self,
+        time: float,
+        x: np.ndarray,
+        log: BallLog,
+        racket: RacketState,
+        only_approaching,
+        index: int = 0,
     ) -> tuple[np.ndarray, BallLog] | None:
-        """The state and log after the blade strikes the ball at ``time``; ``None`` when
-        ``only_approaching`` and the ball is not moving into the blade."""
+        """The state and log after the blade of racket ``index`` strikes the ball at
+        ``time``; ``None`` when ``only_approaching`` and the ball is not moving into it."""
         p, v, w = x[0:3], x[3:6], x[6:9]
         normal = racket.normal
         _, d_n, rho = disc_distance(p, racket.position, normal, self._params.racket.radius)
@@ -304,6 +333,8 @@ class BallSimulator(LeafSystem):
                 change = physics.residual_change(physics.hit_frame(v - u, R_WC[:, 2])) @ residual
                 v_after, w_after = v_after + change[3:6], w_after + change[6:9]
         event_ = contact_event(EventKind.RACKET, time, p, v, v_after, w, w_after, detail)
+        if self._label_rackets:
+            event_ = replace(event_, racket=index)
         log = BallLog(BallMode.FLIGHT, (0.0, 0.0, 0.0), log.events + (event_,))
         x_after = np.concatenate([p, v_after, w_after])
         # A ball struck while on (or against) the table: resolve that contact at once.
@@ -311,10 +342,10 @@ class BallSimulator(LeafSystem):
             x_after, log = self._settle(time, x_after, log)
         return x_after, log
 
-    def _OnRacket(self, context, event, state: State):
-        racket = RacketState.from_vector(self._racket_port.Eval(context))
+    def _OnRacket(self, context, event, state: State, index: int = 0):
+        racket = RacketState.from_vector(self._racket_ports[index].Eval(context))
         x_after, log = self._racket_reset(
-            context.get_time(), self._state(context), self.log(context), racket, False
+            context.get_time(), self._state(context), self.log(context), racket, False, index
         )
         return self._write(state, x_after, log)
 

@@ -57,8 +57,11 @@ class ContactEvent:
     spin_before: np.ndarray
     spin_after: np.ndarray
     detail: str = ""
+    # Which racket struck (a simulator with several: its input's index); None otherwise.
+    racket: int | None = None
 
     def as_dict(self) -> dict:
+        extra = {} if self.racket is None else {"racket": self.racket}
         return {
             "kind": self.kind.value,
             "detail": self.detail,
@@ -68,6 +71,7 @@ class ContactEvent:
             "velocity_after": self.velocity_after.tolist(),
             "spin_before": self.spin_before.tolist(),
             "spin_after": self.spin_after.tolist(),
+            **extra,
         }
 
 

@@ -1,0 +1,234 @@
+"""Rallies between two robots: the rules called from the ball's events, the two-robot
+world from model directives (the far robot a mirror of the near one), the ball simulator
+with two rackets, and one real rally played through — its ball never reset."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_tt.control.match import TargetStrategy, rally
+from drake_tt.control.player import PlayerConfig
+from drake_tt.core.params import Params, TableGeometry
+from drake_tt.robot.cell import CellError, load_cell
+from drake_tt.robot.scene import ArmKinematics
+from drake_tt.robot.world import add_world, load_scenario, scenario_for_cells, to_side
+from drake_tt.sim.ball_system import BallSimulator
+from drake_tt.sim.events import EventKind, contact_event
+from drake_tt.sim.racket import ConstantVelocityRacket, RacketState
+from drake_tt.sim.rules import FAR, NEAR, Fault, RallyEnd, call_rally
+from drake_tt.sim.simulator import simulate_ball
+
+GEOMETRY = TableGeometry()
+ZERO = np.zeros(3)
+
+
+def _event(kind, x, y=0.0, z=0.02, racket=None, t=None):
+    e = contact_event(kind, 0.0 if t is None else t, [x, y, z], ZERO, ZERO, ZERO, ZERO)
+    return e if racket is None else type(e)(**{**e.__dict__, "racket": racket})
+
+
+def _timed(*events):
+    """The events at increasing times."""
+    return [type(e)(**{**e.__dict__, "time": 0.1 * (i + 1)}) for i, e in enumerate(events)]
+
+
+TABLE, RACKET, NET, FLOOR, REST = (EventKind.TABLE, EventKind.RACKET, EventKind.NET,
+                                   EventKind.FLOOR, EventKind.REST)  # fmt: skip
+# A serve from the far end, returned by the near robot, returned by the far robot.
+SERVE = [_event(TABLE, 0.6), _event(TABLE, -0.7)]
+NEAR_SHOT = [_event(RACKET, -1.6, z=0.2, racket=NEAR), _event(TABLE, 0.8)]
+FAR_SHOT = [_event(RACKET, 1.6, z=0.2, racket=FAR), _event(TABLE, -0.8)]
+
+
+def test_a_clean_rally_counts_its_shots_and_stops_at_max_shots():
+    events = _timed(*SERVE, *NEAR_SHOT, *FAR_SHOT, *NEAR_SHOT)
+    call = call_rally(events, GEOMETRY)
+    assert call.end is RallyEnd.UNDECIDED and len(call.shots) == 3
+    assert [s.hitter for s in call.shots] == [NEAR, FAR, NEAR]
+    assert all(s.legal for s in call.shots)
+    stopped = call_rally(events, GEOMETRY, max_shots=2)
+    assert stopped.end is RallyEnd.MAX_SHOTS and len(stopped.shots) == 2 and stopped.fault is None
+
+
+@pytest.mark.parametrize(
+    "tail, fault, by",
+    [
+        ([_event(RACKET, -1.6, racket=NEAR), _event(NET, 0.0, z=0.1)], Fault.NET, NEAR),
+        ([_event(RACKET, -1.6, racket=NEAR), _event(FLOOR, 2.0, z=-0.74)], Fault.OUT, NEAR),
+        # Off the surface: the side of the table top.
+        ([_event(RACKET, -1.6, racket=NEAR), _event(TABLE, 1.0, y=0.78)], Fault.OUT, NEAR),
+        ([_event(RACKET, -1.6, racket=NEAR), _event(TABLE, -0.3)], Fault.WRONG_SIDE, NEAR),
+        ([_event(TABLE, -1.2)], Fault.SECOND_BOUNCE, NEAR),
+        ([_event(FLOOR, -2.0, z=-0.74)], Fault.MISS, NEAR),
+        ([_event(REST, -0.9)], Fault.MISS, NEAR),
+        ([_event(RACKET, -1.6, racket=NEAR), _event(RACKET, -1.5, racket=NEAR)],
+         Fault.DOUBLE_HIT, NEAR),
+        ([_event(RACKET, -1.6, racket=NEAR), _event(RACKET, 0.5, racket=FAR)], Fault.VOLLEY, FAR),
+    ],
+    ids=["net", "out-floor", "out-side", "wrong-side", "second-bounce", "miss", "rest",
+         "double-hit", "volley"],
+)  # fmt: skip
+def test_each_fault_ends_the_rally_and_names_who_made_it(tail, fault, by):
+    call = call_rally(_timed(*SERVE, *tail), GEOMETRY)
+    assert call.end is RallyEnd.FAULT
+    assert (call.fault, call.fault_by) == (fault, by), call.reason
+    assert call.reason
+    if fault in (Fault.NET, Fault.OUT, Fault.WRONG_SIDE):
+        assert call.shots[-1].legal is False  # the striker's shot is the fault
+
+
+def test_a_serve_must_bounce_first_on_the_servers_half():
+    call = call_rally(_timed(_event(TABLE, -0.6)), GEOMETRY)
+    assert (call.fault, call.fault_by) == (Fault.SERVE, FAR)
+    # A launcher ball has no such bounce: the same event is its landing.
+    launcher = call_rally(_timed(_event(TABLE, -0.6)), GEOMETRY, serve=False)
+    assert launcher.end is RallyEnd.UNDECIDED
+
+
+def test_the_ball_frame_of_the_far_end_is_a_symmetry_of_the_flight():
+    """The far robot plays in W turned half a turn about z: a ball's path mirrored is
+    the mirrored ball's path (table, net, drag and the Magnus force are symmetric)."""
+    params = Params()
+    state = np.array([1.2, 0.15, 0.3, -4.5, 0.4, 1.5, 20.0, -60.0, 15.0])
+    run = simulate_ball(state, params, duration=1.0)
+    mirrored = simulate_ball(to_side(state, "far"), params, duration=1.0)
+    assert [e.kind for e in run.events] == [e.kind for e in mirrored.events]
+    assert np.allclose(to_side(to_side(state, "far"), "far"), state)
+    for a, b in zip(run.state[::50], mirrored.state[::50], strict=True):
+        assert np.allclose(to_side(a, "far"), b, atol=1e-6)
+
+
+def test_the_shipped_scenario_is_two_rail_cells_mirrored():
+    scenario = load_scenario()
+    assert [(r.cell, r.end) for r in scenario.robots] == [("kr6_rail", "near"), ("kr6_rail", "far")]
+    worlds = []
+    for s in (scenario, scenario_for_cells("kr6_rail", "kr6_rail")):
+        worlds.append(add_world(DiagramBuilder(), s))
+    cell = load_cell("kr6_rail")
+    own = ArmKinematics(cell)
+    q_home = own.home.copy()
+    q_home[0] = 0.4  # the carriage off centre: the far one moves the other way in W
+    X_own = own.racket_pose(q_home)
+    for world in worlds:
+        plant = world.plant
+        context = plant.CreateDefaultContext()
+        q = plant.GetPositions(context)
+        for robot in world.robots:
+            q[robot.position_indices] = q_home
+        plant.SetPositions(context, q)
+        near, far = world.robots
+        X_near = near.racket_frame.CalcPoseInWorld(context)
+        X_far = far.racket_frame.CalcPoseInWorld(context)
+        # The near robot is its cell's own; the far one the same, turned half a turn.
+        assert np.allclose(X_near.GetAsMatrix4(), X_own.GetAsMatrix4(), atol=1e-9)
+        turn = RigidTransform(RotationMatrix.MakeZRotation(math.pi), ZERO)
+        assert np.allclose((turn @ X_own).GetAsMatrix4(), X_far.GetAsMatrix4(), atol=1e-9)
+        assert X_far.translation()[0] > 1.3 and X_near.translation()[0] < -1.3
+
+
+def test_a_scenario_whose_robot_stands_off_its_cell_is_refused_in_one_line(tmp_path):
+    text = load_scenario().source
+    moved = (
+        open(text)
+        .read()
+        .replace("translation: [2.2, 0.0, -0.25]", "translation: [2.0, 0.0, -0.25]")
+    )
+    path = tmp_path / "moved.yaml"
+    path.write_text(moved)
+    with pytest.raises(
+        CellError, match=r"robot b's base stands at .* its cell .* puts it at"
+    ) as err:
+        add_world(DiagramBuilder(), load_scenario(str(path)))
+    assert "\n" not in str(err.value)
+    one = tmp_path / "one.yaml"
+    one.write_text("robots:\n  - {name: a, cell: kr6, end: near}\ndirectives: []\n")
+    with pytest.raises(CellError, match="robots must list 2 robots, got 1"):
+        load_scenario(str(one))
+
+
+def _two_racket_run(near_z: float):
+    params = Params()
+    builder = DiagramBuilder()
+    ball = builder.AddSystem(BallSimulator(params, rackets=2))
+    face_near = RotationMatrix.MakeYRotation(math.pi / 2).matrix()  # normal +x
+    face_far = RotationMatrix.MakeYRotation(-math.pi / 2).matrix()  # normal −x
+    for i, (p, R) in enumerate((([-1.0, 0, near_z], face_near), ([1.0, 0, 0.3], face_far))):
+        source = builder.AddSystem(ConstantVelocityRacket(RacketState(np.array(p), R)))
+        builder.Connect(source.get_output_port(), ball.get_racket_input_port(i))
+    simulator = Simulator(builder.Build())
+    context = ball.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    ball.set_ball_state(context, [0.0, 0.0, 0.3, 15.0, 0.0, 0.33, 0.0, 0.0, 0.0])
+    simulator.get_mutable_context().SetAccuracy(1e-6)
+    simulator.get_mutable_integrator().set_maximum_step_size(1e-3)
+    simulator.AdvanceTo(0.6)
+    return [e for e in ball.events(context) if e.kind == EventKind.RACKET]
+
+
+def test_the_ball_simulator_names_the_racket_that_struck():
+    """Two still rackets facing each other: a ball sent to the far one is struck by
+    racket 1, and its return (aimed at by placing the near racket where it crosses
+    x = −1) by racket 0."""
+    first = _two_racket_run(near_z=5.0)  # the near racket out of the way
+    assert [e.racket for e in first] == [1] and first[0].position[0] > 0.9
+    hit = first[0]
+    back = simulate_ball(np.concatenate([hit.position, hit.velocity_after, hit.spin_after]),
+                         Params(), duration=0.5)  # fmt: skip
+    k = int(np.argmax(back.position[:, 0] < -1.0))
+    hits = _two_racket_run(near_z=float(back.position[k, 2]))
+    assert [e.racket for e in hits][:2] == [1, 0]
+    assert hits[1].position[0] < -0.9
+
+
+# -- one real rally -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def played():
+    """A launcher ball, both robots with the shipped cell, aiming at the other half's
+    middle; a fixed compute budget makes it reproducible."""
+    ball = np.array([1.2, 0.1, 0.3, -4.5, 0.0, 1.5, 0.0, -60.0, 0.0])
+    result = rally(
+        ball, serve=False, config=PlayerConfig(compute_s=0.02),
+        strategy=TargetStrategy.CENTER, max_shots=3,
+    )  # fmt: skip
+    return ball, result
+
+
+def test_a_rally_is_played_through_and_each_return_is_the_others_ball(played):
+    _, result = played
+    assert result.call.end is RallyEnd.MAX_SHOTS, result.call.reason
+    assert [s.hitter for s in result.shots] == [NEAR, FAR, NEAR]
+    for shot in result.shots:
+        # Struck by its own racket, at its own end; landed on the other half, near its aim.
+        assert shot.hit.racket == shot.hitter
+        assert (shot.hit.position[0] > 0) == (shot.hitter == FAR)
+        assert shot.legal and (shot.landing.position[0] > 0) == (shot.hitter == NEAR)
+        assert shot.landing_error_m < 0.25
+        assert shot.net_clearance_m > 0.0 and shot.edge_margin_m > 0.0
+        # The actual racket (the world plant's) met the ball where the event says.
+        gap = np.linalg.norm(shot.racket_position - shot.hit.position)
+        assert gap < load_cell("kr6_rail").max_racket_speed * 0.01 + Params().racket.radius
+        assert shot.replans and shot.track_started < shot.hit.time
+
+
+def test_the_rallys_ball_is_never_reset(played):
+    """One ball from start to end: its state is continuous between samples, and its
+    velocity jumps only at its events (the hits and bounces)."""
+    start, result = played
+    run = result.ball
+    assert np.allclose(run.state[0], start)
+    dt = np.diff(run.time)
+    step = np.linalg.norm(np.diff(run.position, axis=0), axis=1)
+    assert np.all(step <= 20.0 * dt + 1e-9)  # never faster than 20 m/s, no jump
+    jumps = np.linalg.norm(np.diff(run.velocity, axis=0), axis=1)
+    at_events = np.zeros(len(dt), dtype=bool)
+    for e in run.events:
+        at_events |= (run.time[:-1] <= e.time + 1e-9) & (run.time[1:] >= e.time - 1e-9)
+    # Between events gravity and drag change v by at most ~25 m/s² × dt.
+    assert np.all(jumps[~at_events] <= 25.0 * dt[~at_events] + 1e-6)
+    assert np.all(jumps[at_events] > 0.5)  # the hits and bounces: real changes
+    assert len(run.events) >= 2 * len(result.shots) + 1
