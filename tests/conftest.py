@@ -54,7 +54,7 @@ def vacuum() -> Params:
 # -- every JSON document the CLI writes in a test is validated against its schema ------
 
 SCHEMAS = Path(__file__).resolve().parent.parent / "docs" / "schema"
-VALIDATED = {"simulate": 0, "plan": 0, "play": 0}
+VALIDATED = {"simulate": 0, "plan": 0, "play": 0, "rally": 0}
 
 
 def schema_validator(kind: str):
@@ -69,9 +69,11 @@ _VALIDATORS = {}
 
 
 def validate_document(document: dict) -> str:
-    """Validates a CLI document against its schema (simulate, plan or play); returns the
-    kind."""
-    if "replans" in document:
+    """Validates a CLI document against its schema (simulate, plan, play or rally);
+    returns the kind."""
+    if "robots" in document and "shots" in document:
+        kind = "rally"
+    elif "replans" in document:
         kind = "play"
     else:
         kind = "simulate" if "trajectory" in document else "plan"

@@ -5,6 +5,7 @@ played again on resume, and the summary equals a direct single-process run."""
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +191,41 @@ def test_noise_classifies_the_incoming_ball_as_without_it():
         assert plain["incoming_invalid"] == (kind == "invalid")
         for key in ("incoming_invalid", "out_of_reach", "legal", "status"):
             assert noisy[key] == plain[key], (shot.id, key)
+
+
+# -- rallies ---------------------------------------------------------------------------
+
+
+def _rallies(out, *extra):
+    return main(["evaluate", "--rallies", "1", "--max-shots", "1", "--compute-ms", "20",
+                 "--out", str(out), "--workers", "1", "--no-progress", *extra])  # fmt: skip
+
+
+def test_rallies_stream_one_line_each_resume_and_refuse_other_settings(tmp_path, capsys):
+    from jsonschema import Draft202012Validator
+
+    from drake_tt.evaluation.rallies import RESULTS_FILE as RALLIES
+    from drake_tt.evaluation.rallies import SUMMARY_FILE, RallyRunConfig, legal_serves
+
+    out = tmp_path / "rallies"
+    assert _rallies(out) == 0
+    lines = (out / RALLIES).read_text().splitlines()
+    assert len(lines) == 1
+    row, summary = json.loads(lines[0]), json.loads((out / SUMMARY_FILE).read_text())
+    schemas = Path(__file__).resolve().parent.parent / "docs" / "schema"
+    for document, kind in ((row, "rally_row"), (summary, "rally_summary")):
+        schema = json.loads((schemas / f"{kind}.schema.json").read_text())
+        Draft202012Validator(schema).validate(document)
+    (first,), _ = legal_serves(RallyRunConfig(out=str(out), rallies=1))
+    assert row["status"] == "played" and row["serve_id"] == first.id
+    assert summary["rallies"] == 1 and summary["histogram"] == {str(row["length"]): 1}
+    assert summary["serves"]["legal"] == 1
+    before = (out / RALLIES).read_bytes()
+    capsys.readouterr()
+    assert _rallies(out) == 0
+    assert "0 played now" in capsys.readouterr().out
+    assert (out / RALLIES).read_bytes() == before
+    assert _rallies(out, "--reality") == 2  # other settings: refused, nothing touched
+    assert "reality" in capsys.readouterr().err and (out / RALLIES).read_bytes() == before
+    assert main(["evaluate", "--rallies", "1", "--data", "rallies", "--out", str(out)]) == 2
+    assert main(["evaluate", "--data", "rallies", "--reality", "--out", str(out)]) == 2

@@ -44,6 +44,8 @@ VERSIONS = {
     "evaluate_summary": serialize.EVALUATE_SUMMARY_SCHEMA_VERSION,
     "demo": serialize.DEMO_SCHEMA_VERSION,
     "rally": serialize.RALLY_SCHEMA_VERSION,
+    "rally_row": serialize.RALLY_ROW_SCHEMA_VERSION,
+    "rally_summary": serialize.RALLY_SUMMARY_SCHEMA_VERSION,
 }
 
 
@@ -224,6 +226,10 @@ def documents(results, tmp_path_factory) -> dict[str, list[dict]]:
         skipped_records={"non-finite value": 2}, bad_result_lines=0, plot="summary.png",
         parameters=params_to_dict(Params()),
     )  # fmt: skip
+    rally_rows = [
+        as_read(serialize.rally_row_json(0, 12, "0" * 16, "host:1", result=results["match"])),
+        as_read(serialize.rally_row_json(1, 40, "0" * 16, None, error="RuntimeError: died")),
+    ]
     demo_row = serialize.spin_return_json(TOPSPIN.name, TOPSPIN.spin, TOPSPIN.target, rally)
     demo_row["replay"] = "topspin.html"  # as the demo adds it with replays
     return {
@@ -240,6 +246,20 @@ def documents(results, tmp_path_factory) -> dict[str, list[dict]]:
         "evaluate_summary": [summary],
         "demo": [serialize.demo_json([demo_row], "spin_experiment.png", True, "out")],
         "rally": [serialize.match_json(results["match"])],
+        "rally_row": rally_rows,
+        "rally_summary": [
+            serialize.rally_summary_json(
+                rally_rows,
+                settings={"seed": 2025},
+                settings_hash="0" * 64,
+                played=2,
+                wall_s=4.0,
+                interrupted=False,
+                bad_lines=0,
+                plot="rally_summary.png",
+                parameters=params_to_dict(Params()),
+            )
+        ],
     }
 
 

@@ -3,6 +3,7 @@ world from model directives (the far robot a mirror of the near one), the ball s
 with two rackets, and one real rally played through — its ball never reset."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -232,3 +233,57 @@ def test_the_rallys_ball_is_never_reset(played):
     assert np.all(jumps[~at_events] <= 25.0 * dt[~at_events] + 1e-6)
     assert np.all(jumps[at_events] > 0.5)  # the hits and bounces: real changes
     assert len(run.events) >= 2 * len(result.shots) + 1
+
+
+# -- the command ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--max-shots", "0"], "--max-shots 0 is outside [1, 1000]"),
+        (["--serve", "soon"], "--serve 'soon': must be N|random|launcher"),
+        (["--serve", "99999"], "--serve 99999: no serve towards the near robot"),
+        (["--target-strategy", "fixed"], "--target-strategy fixed: give --target"),
+        (["--target", "0.8,0"], "--target: only with --target-strategy fixed"),
+        (["--no-robust"], "--target-strategy center: the choice needs the robust margins"),
+        (["--cells", "kr6_rail"], "--cells 'kr6_rail': must be two cells"),
+        (["--cells", "kr6,kr6", "--scenario", "rally_kr6_rail"], "--cells: not with --scenario"),
+        (["--scenario", "nowhere"], "no scenario named 'nowhere'"),
+        (["--noise-mm", "-1"], "--noise-mm -1 is outside"),
+        (["--seed", "-3"], "--seed -3 is outside [0, 2^32 - 1]"),
+        (["--plot", "figure.txt"], "--plot 'figure.txt': the file's extension"),
+    ],
+)
+def test_bad_rally_input_is_one_line_and_exit_2(args, words, capsys):
+    from drake_tt.app.cli import main
+
+    assert main(["rally", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1, err
+
+
+def test_the_rally_command_writes_its_json_replay_and_figure(tmp_path, capsys):
+    import json
+
+    from jsonschema import Draft202012Validator
+
+    from drake_tt.app.cli import main
+
+    out = tmp_path / "rally.json"
+    code = main([
+        "rally", "--serve", "launcher", "--max-shots", "1", "--compute-ms", "20",
+        "--json", str(out), "--plot", str(tmp_path / "rally.png"),
+        "--html", str(tmp_path / "rally.html"), "--no-progress",
+    ])  # fmt: skip
+    printed = capsys.readouterr().out
+    document = json.loads(out.read_text())
+    schema = json.loads(
+        (Path(__file__).resolve().parent.parent / "docs/schema/rally.schema.json").read_text()
+    )
+    Draft202012Validator(schema).validate(document)
+    assert code == (0 if document["end"] == "max_shots" else 1)
+    assert document["serve"]["kind"] == "launcher" and document["robots"][1]["end"] == "far"
+    assert (tmp_path / "rally.png").stat().st_size > 10_000
+    assert "meshcat" in (tmp_path / "rally.html").read_text()[:5000].lower()
+    assert "shots landed" in printed and "real time" in printed

@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
     )
     parser.add_argument(
         "--data",
-        required=True,
+        default=None,
         metavar="FILE|SET",
         help="shots: a shipped set by name (rallies, serves) or a JSON file in the layout of "
         "data/deepmind_rallies.json",
@@ -58,9 +58,42 @@ def add_parser(sub) -> None:
     parser.add_argument(
         "--noise-mm",
         type=float,
-        default=0.0,
+        default=None,
         metavar="MM",
-        help="> 0: play through the player loop with this camera noise",
+        help="shots: > 0 plays through the player loop with this camera noise (default 0: "
+        "perfect information); rallies: each robot's camera noise (default 3; 0 is an exact "
+        "camera, without latency or dropouts)",
+    )
+    rallies = parser.add_argument_group(
+        "rallies", "instead of --data: rallies between two robots from seeded real serves"
+    )
+    rallies.add_argument(
+        "--rallies",
+        type=int,
+        default=None,
+        metavar="N",
+        help="play N rallies (data/deepmind_serves.json sampled with --seed); results in "
+        "OUT/rallies.jsonl, OUT/rally_summary.json and .png",
+    )
+    rallies.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME|FILE",
+        help="the rallies' world (default rally_kr6_rail)",
+    )
+    rallies.add_argument(
+        "--max-shots", type=int, default=50, metavar="N", help="a rally's most shots (default 50)"
+    )
+    rallies.add_argument(
+        "--reality",
+        action="store_true",
+        help="every racket and table bounce carries the measured errors",
+    )
+    rallies.add_argument(
+        "--target-strategy",
+        choices=("center", "auto"),
+        default="center",
+        help="where the robots aim (as drake-tt rally; default center)",
     )
     parser.add_argument(
         "--compute-ms",
@@ -101,11 +134,41 @@ FLAGS = {
 }
 
 
+# The flag of each RallyRunConfig field a library error may name (the CLI checks the
+# numbers in their units first).
+RALLY_FLAGS = {"out": "--out", "address": "--address", "strategy": "--target-strategy"}
+
+
+def _compute_s(args: argparse.Namespace) -> float | None:
+    """--compute-ms in seconds, checked against the player's range."""
+    compute_s = None if args.compute_ms is None else args.compute_ms * 1e-3
+    if compute_s is not None:
+        from drake_tt.control.player import PlayerConfig, PlayerConfigError
+
+        try:
+            PlayerConfig(compute_s=compute_s)
+        except PlayerConfigError as err:
+            raise UsageError(
+                f"--compute-ms {args.compute_ms:.12g} is outside [0, {err.high * 1e3:g}] ms"
+            ) from None
+    return compute_s
+
+
 def run(args: argparse.Namespace) -> int:
     from drake_tt.core.params import load_params
     from drake_tt.evaluation.real_shots import MAX_SEED, SETS
 
     params = load_params(args.params)  # a bad file is one line here, not in every worker
+    if (args.data is None) == (args.rallies is None):
+        raise UsageError("--data or --rallies: give one (shots from a data file, or rallies)")
+    if args.rallies is not None:
+        return _run_rallies(args)
+    given = [f for f, v, d in (("--scenario", args.scenario, None), ("--max-shots",
+             args.max_shots, 50), ("--reality", args.reality, False),
+             ("--target-strategy", args.target_strategy, "center")) if v != d]  # fmt: skip
+    if given:
+        raise UsageError(f"{given[0]}: only with --rallies")
+    args.noise_mm = 0.0 if args.noise_mm is None else args.noise_mm
     load_cell(args.cell)
     common.check_target(args.target, params)
     if args.data not in SETS and not os.path.isfile(args.data):
@@ -123,16 +186,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--sample {args.sample} is outside [1, all shots]")
     if not (0.0 <= args.noise_mm <= 100.0):
         raise UsageError(f"--noise-mm {args.noise_mm:g} is outside [0, 100] mm")
-    compute_s = None if args.compute_ms is None else args.compute_ms * 1e-3
-    if compute_s is not None:
-        from drake_tt.control.player import PlayerConfig, PlayerConfigError
-
-        try:
-            PlayerConfig(compute_s=compute_s)
-        except PlayerConfigError as err:
-            raise UsageError(
-                f"--compute-ms {args.compute_ms:.12g} is outside [0, {err.high * 1e3:g}] ms"
-            ) from None
+    compute_s = _compute_s(args)
     try:
         import ray  # noqa: F401
     except ImportError:
@@ -169,5 +223,64 @@ def run(args: argparse.Namespace) -> int:
             f"{next(iter(summary['failure_reasons']), '?')}); see {args.out}/results.jsonl",
             file=sys.stderr,
         )
+        return 1
+    return 0
+
+
+def _run_rallies(args: argparse.Namespace) -> int:
+    from drake_tt.evaluation.evaluate import EvaluateError
+    from drake_tt.evaluation.rallies import MAX_RALLIES, RallyRunConfig, evaluate_rallies
+    from drake_tt.evaluation.real_shots import MAX_SEED
+    from drake_tt.robot.world import load_scenario
+
+    if args.cell is not None:
+        raise UsageError("--cell: not with --rallies (the scenario names the robots' cells)")
+    load_scenario(args.scenario)
+    for name, value, lo, hi in (
+        ("--rallies", args.rallies, 1, MAX_RALLIES),
+        ("--max-shots", args.max_shots, 1, 1000),
+        ("--workers", args.workers, 1, 512),
+        ("--retries", args.retries, 0, 20),
+        ("--seed", args.seed, 0, MAX_SEED),
+    ):
+        if not lo <= value <= hi:
+            raise UsageError(f"{name} {value} is outside [{lo}, {hi}]")
+    noise_mm = 3.0 if args.noise_mm is None else args.noise_mm
+    if not (0.0 <= noise_mm <= 100.0):
+        raise UsageError(f"--noise-mm {noise_mm:g} is outside [0, 100] mm")
+    compute_s = _compute_s(args)
+    if not args.out.strip():
+        raise UsageError("--out: the folder is empty; give a folder to write the run into")
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise UsageError("evaluate needs Ray: pip install 'drake_tt[cluster]'") from None
+    exact = noise_mm == 0.0
+    config = RallyRunConfig(
+        out=args.out, rallies=args.rallies, seed=args.seed, scenario=args.scenario,
+        noise_m=noise_mm * 1e-3, latency_s=0.0 if exact else 0.02,
+        dropout=0.0 if exact else 0.02, compute_s=compute_s, reality=args.reality,
+        strategy=args.target_strategy, max_shots=args.max_shots, params=args.params,
+        workers=args.workers, address=args.address, retries=args.retries,
+    )  # fmt: skip
+    try:
+        summary = evaluate_rallies(config, progress=not args.no_progress)
+    except EvaluateError as err:
+        flag = RALLY_FLAGS.get(err.parameter, err.parameter)
+        raise UsageError(f"{flag}: {err.detail}") from None
+    length = summary["length"]
+    median = "-" if length["median"] is None else f"{length['median']:g}"
+    mean = "-" if length["mean"] is None else f"{length['mean']:.1f}"
+    ends = ", ".join(f"{k} {v}" for k, v in summary["ends"].items())
+    print(
+        f"evaluate: {summary['rallies']} rallies in {args.out}/rallies.jsonl "
+        f"({summary['played_now']} played now, {summary['errors']} errors); length median "
+        f"{median}, mean {mean} shots; ended by {ends or '-'}; wrote {args.out}/rally_summary.json"
+    )
+    if summary.get("interrupted"):
+        return 130
+    if summary["rallies"] and summary["errors"] == summary["rallies"]:
+        print(f"drake-tt: error: every rally failed with an error (first reason: "
+              f"{next(iter(summary['failure_reasons']), '?')})", file=sys.stderr)  # fmt: skip
         return 1
     return 0

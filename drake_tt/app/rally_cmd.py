@@ -61,11 +61,12 @@ def add_parser(sub) -> None:
     )
     parser.add_argument(
         "--target-strategy",
-        choices=("auto", "center", "fixed"),
-        default="auto",
-        help="where the robots aim: 'auto' the player's choice (probably legal, hard to "
-        "reach), 'center' the middle of the other half with the flight time chosen, "
-        "'fixed' --target and --time (in the striker's own frame; default auto)",
+        choices=("center", "auto", "fixed"),
+        default="center",
+        help="where the robots aim: 'center' the middle of the other half, the flight time "
+        "chosen for the most probable legal return (two robots keeping the ball in play; the "
+        "default), 'auto' the player's choice (probably legal and hard to reach: a match), "
+        "'fixed' --target and --time (in the striker's own frame)",
     )
     parser.add_argument(
         "--target",

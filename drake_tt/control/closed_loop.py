@@ -60,6 +60,7 @@ class RacketStateFromPlant(LeafSystem):
         self._body_index = int(body.index())
         # The racket frame's fixed pose in its body (its offset never changes).
         self._X_BR = frame.GetFixedPoseInBodyFrame()
+        self._p_BR = self._X_BR.translation().copy()
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", scene.plant.get_body_poses_output_port().Allocate()
         )
@@ -73,9 +74,13 @@ class RacketStateFromPlant(LeafSystem):
         X_WB = self._poses.Eval(context)[self._body_index]
         V_WB = self._velocities.Eval(context)[self._body_index]
         X_WR = X_WB @ self._X_BR
-        offset = X_WB.rotation() @ self._X_BR.translation()  # p_BoRo expressed in W
+        o = X_WB.rotation() @ self._p_BR  # p_BoRo expressed in W
         w = V_WB.rotational()
-        v = V_WB.translational() + np.cross(w, offset)
+        # v_WRo = v_WBo + ω × p_BoRo, the cross product written out (np.cross cost more
+        # than the rest of this port, which the ball's racket guard reads every step).
+        v = V_WB.translational() + np.array(
+            [w[1] * o[2] - w[2] * o[1], w[2] * o[0] - w[0] * o[2], w[0] * o[1] - w[1] * o[0]]
+        )
         q = X_WR.rotation().ToQuaternion()
         output.SetFromVector(
             np.concatenate([X_WR.translation(), [q.w(), q.x(), q.y(), q.z()], v, w])

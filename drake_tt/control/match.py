@@ -2,7 +2,7 @@
 
     world plant (two robots, the table) ──body poses──→ racket adapters ─→ ball (2 rackets)
     per robot:  ball_state ─→ to its frame ─→ camera ─→ tracking estimator ─→ planner
-                plant state ─→ its joints ─→ inverse-dynamics controller ─→ actuation
+                plant state ─→ its joints ─→ inverse-dynamics controller ─→ the plant's actuation
 
 Each robot is the player loop of :mod:`drake_tt.control.player` — its own camera, its own
 estimator (:class:`~drake_tt.perception.tracking.TrackingEstimator`, which follows one
@@ -30,7 +30,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput, Saturation
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer, Saturation
 
 from drake_tt.control.closed_loop import LiveView, RacketStateFromPlant, add_live_view
 from drake_tt.control.player import BallPlanner, PlayerConfig, _PlannerState
@@ -50,6 +50,7 @@ from drake_tt.robot.world import (
     WorldRobot,
     add_world,
     load_scenario,
+    racket_x_range,
     to_side,
 )
 from drake_tt.sim.events import ContactEvent
@@ -68,8 +69,8 @@ from drake_tt.sim.simulator import (
 class TargetStrategy(str, enum.Enum):
     """Where each robot aims its returns."""
 
-    AUTO = "auto"  # the player's choice on its grid: probably legal and hard to reach
     CENTER = "center"  # the middle of the other half, the flight time chosen (cooperative)
+    AUTO = "auto"  # the player's choice on its grid: probably legal and hard to reach
     FIXED = "fixed"  # a given target and flight time, in the striker's frame
 
     def __str__(self) -> str:
@@ -100,40 +101,28 @@ class ToSide(LeafSystem):
         output.SetFromVector(to_side(self._input.Eval(context), self._end))
 
 
-class RobotState(LeafSystem):
-    """Input the world plant's state; output one robot's [q, v] in its cell's order."""
-
-    def __init__(self, world: World, robot: WorldRobot):
-        super().__init__()
-        nq = world.plant.num_positions()
-        self._rows = np.concatenate([robot.position_indices, nq + robot.velocity_indices])
-        n = nq + world.plant.num_velocities()
-        self._input = self.DeclareVectorInputPort("plant_state", n)
-        self.DeclareVectorOutputPort("robot_state", BasicVector(len(self._rows)), self._Calc)
-
-    def _Calc(self, context, output):
-        output.SetFromVector(np.asarray(self._input.Eval(context))[self._rows])
+def robot_state_selection(world: World, robot: WorldRobot) -> np.ndarray:
+    """The matrix that takes the world plant's state [q, v] to one robot's [q, v] in its
+    cell's order (a Drake ``MatrixGain``: the selection runs in C++ at every derivative
+    evaluation)."""
+    nq = world.plant.num_positions()
+    rows = np.concatenate([robot.position_indices, nq + robot.velocity_indices])
+    D = np.zeros((len(rows), nq + world.plant.num_velocities()))
+    D[np.arange(len(rows)), rows] = 1.0
+    return D
 
 
-class Actuation(LeafSystem):
-    """Inputs ``torque_0``, ``torque_1`` (each robot's, in its cell's order); output the
-    world plant's actuation vector."""
-
-    def __init__(self, world: World):
-        super().__init__()
-        self._robots = world.robots
-        self._inputs = [
-            self.DeclareVectorInputPort(f"torque_{i}", len(r.actuator_indices))
-            for i, r in enumerate(world.robots)
-        ]
-        self._size = world.plant.num_actuated_dofs()
-        self.DeclareVectorOutputPort("actuation", BasicVector(self._size), self._Calc)
-
-    def _Calc(self, context, output):
-        u = np.zeros(self._size)
-        for port, robot in zip(self._inputs, self._robots, strict=True):
-            u[robot.actuator_indices] = port.Eval(context)
-        output.SetFromVector(u)
+def actuation_placement(world: World) -> np.ndarray:
+    """The matrix that places the robots' torques, stacked in robot order (each in its
+    cell's order), into the world plant's actuation vector."""
+    sizes = [len(r.actuator_indices) for r in world.robots]
+    D = np.zeros((world.plant.num_actuated_dofs(), sum(sizes)))
+    column = 0
+    for robot in world.robots:
+        for index in robot.actuator_indices:
+            D[index, column] = 1.0
+            column += 1
+    return D
 
 
 class RallyPlanner(BallPlanner):
@@ -205,10 +194,14 @@ def build_rally(
     builder = DiagramBuilder()
     world = add_world(builder, scenario)
     plant = world.plant
-    ball = builder.AddSystem(BallSimulator(params, reality=reality, rackets=2))
+    zones = tuple(racket_x_range(r, params.racket.radius) for r in world.robots)
+    ball = builder.AddSystem(BallSimulator(params, reality=reality, rackets=2, racket_zones=zones))
     ball.set_name("ball")
-    actuation = builder.AddSystem(Actuation(world))
+    torques = builder.AddSystem(Multiplexer([len(r.actuator_indices) for r in world.robots]))
+    torques.set_name("torques")
+    actuation = builder.AddSystem(MatrixGain(actuation_placement(world)))
     actuation.set_name("actuation")
+    builder.Connect(torques.get_output_port(), actuation.get_input_port())
     builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
     robots = []
     for i, robot in enumerate(world.robots):
@@ -222,7 +215,7 @@ def build_rally(
             adapter.GetInputPort("body_spatial_velocities"),
         )
         builder.Connect(adapter.get_output_port(), ball.get_racket_input_port(i))
-        state = builder.AddSystem(RobotState(world, robot))
+        state = builder.AddSystem(MatrixGain(robot_state_selection(world, robot)))
         state.set_name(f"state_{robot.name}")
         builder.Connect(plant.get_state_output_port(), state.get_input_port())
         n, gains = kinematics.num_joints, cell.gains
@@ -237,7 +230,7 @@ def build_rally(
         saturation = builder.AddSystem(Saturation(-limit, limit))
         builder.Connect(state.get_output_port(), controller.get_input_port_estimated_state())
         builder.Connect(controller.get_output_port_control(), saturation.get_input_port())
-        builder.Connect(saturation.get_output_port(), actuation.get_input_port(i))
+        builder.Connect(saturation.get_output_port(), torques.get_input_port(i))
         frame = builder.AddSystem(ToSide(robot.end))
         frame.set_name(f"to_{robot.name}")
         builder.Connect(ball.get_output_port(), frame.get_input_port())
@@ -322,9 +315,10 @@ class RallyResult:
     scenario: str
     max_shots: int
     seed: int
-    wall_time_s: float
+    wall_time_s: float  # the whole call: building the diagram, warming up, the run
     simulated_s: float
-    strategy: TargetStrategy = TargetStrategy.AUTO
+    setup_s: float = 0.0  # of the wall time: building the diagram and warming the planners
+    strategy: TargetStrategy = TargetStrategy.CENTER
     robust_options: RobustOptions | None = None
 
     @property
@@ -334,7 +328,9 @@ class RallyResult:
 
     @property
     def real_time_factor(self) -> float:
-        return self.wall_time_s / self.simulated_s if self.simulated_s > 0.0 else math.inf
+        """The run's wall time (the setup left out) over its simulated time."""
+        run = self.wall_time_s - self.setup_s
+        return run / self.simulated_s if self.simulated_s > 0.0 else math.inf
 
 
 def rally(
@@ -345,7 +341,7 @@ def rally(
     camera: CameraConfig | None = None,
     config: PlayerConfig | None = None,
     filter_config: FilterConfig | None = None,
-    strategy: TargetStrategy | str = TargetStrategy.AUTO,
+    strategy: TargetStrategy | str = TargetStrategy.CENTER,
     target: tuple | None = None,
     robust: RobustOptions | None = RALLY_ROBUST,
     target_options: TargetOptions | None = None,
@@ -431,6 +427,7 @@ def rally(
         loop.visualizer.DeleteRecording()
         loop.visualizer.StartRecording(set_transforms_while_recording=view.live)
     simulator.Initialize()
+    setup_s = time.perf_counter() - started
     ball_context = loop.ball.GetMyContextFromRoot(context)
     end_time = min(SHOT_TIME_S * (max_shots + 1), SHOT_TIME_S * MAX_SHOTS)
     geometry = params.geometry
@@ -462,7 +459,7 @@ def rally(
         robot_names=tuple(r.robot.name for r in loop.robots), cameras=cameras, config=config,
         reality=reality, scenario=scenario.source or "(built)", max_shots=int(max_shots),
         seed=int(camera.seed), wall_time_s=time.perf_counter() - started,
-        simulated_s=float(context.get_time()),
+        simulated_s=float(context.get_time()), setup_s=setup_s,
         strategy=strategy, robust_options=loop.robots[0].planner.options.robust,
     )  # fmt: skip
 

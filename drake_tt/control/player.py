@@ -235,6 +235,7 @@ class BallPlanner(LeafSystem):
         self.DeclareVectorInputPort("arm_state", 2 * n)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_PlannerState()))
         self._nominal: tuple = (None, None)  # warm_up's plans (ball, arm): first warm start
+        self._memo: tuple | None = None  # the last (trajectory, t, reference)
         period = 1.0 / config.replan_rate_hz
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 2e-4, self._Update)
         deps = {self.all_state_ticket(), self.time_ticket()}
@@ -267,7 +268,17 @@ class BallPlanner(LeafSystem):
         self._nominal = _WARMED[key]
 
     def _reference(self, trajectory, t: float):
-        """q, q̇, q̈ of the stroke at t (held at its ends; home at rest before any)."""
+        """q, q̇, q̈ of the stroke at t (held at its ends; home at rest before any). The
+        last answer is kept: the desired state and acceleration ports ask for the same
+        (trajectory, t) in turn at every derivative evaluation."""
+        memo = self._memo
+        if memo is not None and memo[0] is trajectory and memo[1] == t:
+            return memo[2]
+        value = self._reference_at(trajectory, t)
+        self._memo = (trajectory, t, value)
+        return value
+
+    def _reference_at(self, trajectory, t: float):
         n = self.kinematics.num_joints
         if trajectory is None:
             return self.kinematics.home.copy(), np.zeros(n), np.zeros(n)

@@ -46,6 +46,8 @@ EVALUATE_ROW_SCHEMA_VERSION = 1  # drake-tt evaluate: a line of OUT/results.json
 EVALUATE_SUMMARY_SCHEMA_VERSION = 2  # drake-tt evaluate: OUT/summary.json
 DEMO_SCHEMA_VERSION = 1  # drake-tt demo: OUT/demo.json
 RALLY_SCHEMA_VERSION = 1  # drake-tt rally --json (two robots)
+RALLY_ROW_SCHEMA_VERSION = 1  # drake-tt evaluate --rallies: a line of OUT/rallies.jsonl
+RALLY_SUMMARY_SCHEMA_VERSION = 1  # drake-tt evaluate --rallies: OUT/rally_summary.json
 EXAMPLE_SCHEMA_VERSION = 1  # an example script's result file: these two fields first
 
 
@@ -438,7 +440,126 @@ def match_json(result: RallyResult) -> dict[str, Any]:
         "events": [e.as_dict() for e in result.ball.events],
         "simulated_s": result.simulated_s,
         "wall_time_s": result.wall_time_s,
+        "setup_s": result.setup_s,
         "real_time_factor": result.real_time_factor,
+    })  # fmt: skip
+
+
+def rally_row_json(
+    rally_id: int,
+    serve_id: int,
+    settings_hash: str,
+    host: str | None,
+    software=None,
+    result: RallyResult | None = None,
+    error: str | None = None,
+) -> dict[str, Any]:
+    """A line of ``drake-tt evaluate --rallies``' OUT/rallies.jsonl: one rally (or the
+    error that stopped it)."""
+    row: dict[str, Any] = stamped(RALLY_ROW_SCHEMA_VERSION, {
+        "rally_id": int(rally_id),
+        "serve_id": int(serve_id),
+        "settings_hash": settings_hash,
+        "host": host,
+        "status": "error" if result is None else "played",
+        "error": error,
+    })  # fmt: skip
+    if software is not None:
+        row["software"] = software
+    if result is None:
+        row.update(length=None, end=None, fault=None, fault_by=None, reason=error or "",
+                   shots=[], simulated_s=None, wall_time_s=None, setup_s=None,
+                   real_time_factor=None)  # fmt: skip
+        return row
+    call, names = result.call, result.robot_names
+    row.update({
+        "length": result.length,
+        "end": call.end.value,
+        "fault": None if call.fault is None else call.fault.value,
+        "fault_by": None if call.fault_by is None else names[call.fault_by],
+        "reason": call.reason,
+        "shots": [
+            {
+                "hitter": s.robot,
+                "time": s.hit.time,
+                "legal": s.legal,
+                "landing": None if s.landing is None else _list(s.landing.position[0:2]),
+                "probability_legal": s.probability_legal,
+            }
+            for s in result.shots
+        ],
+        "simulated_s": result.simulated_s,
+        "wall_time_s": result.wall_time_s,
+        "setup_s": result.setup_s,
+        "real_time_factor": result.real_time_factor,
+    })  # fmt: skip
+    return row
+
+
+def _quantiles(values) -> dict[str, float | None]:
+    if not len(values):
+        return {"median": None, "mean": None, "p10": None, "p90": None, "min": None,
+                "max": None}  # fmt: skip
+    a = np.asarray(values, dtype=float)
+    return {"median": float(np.median(a)), "mean": float(a.mean()),
+            "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90)),
+            "min": float(a.min()), "max": float(a.max())}  # fmt: skip
+
+
+def rally_summary_json(
+    rows: list[dict],
+    settings: dict,
+    settings_hash: str,
+    played: int,
+    wall_s: float,
+    interrupted: bool,
+    bad_lines: int,
+    plot: str | None,
+    parameters: dict,
+    serves: dict | None = None,
+) -> dict[str, Any]:
+    """``drake-tt evaluate --rallies``' OUT/rally_summary.json: the rally lengths'
+    distribution, how the rallies ended, and how fast they were simulated."""
+    ok = [r for r in rows if r["status"] == "played"]
+    lengths = [r["length"] for r in ok]
+    ends: dict[str, int] = {}
+    by: dict[str, int] = {}
+    for r in ok:
+        key = r["fault"] or r["end"]
+        ends[key] = ends.get(key, 0) + 1
+        if r["fault_by"] is not None:
+            by[r["fault_by"]] = by.get(r["fault_by"], 0) + 1
+    histogram: dict[str, int] = {}
+    for n in sorted(lengths):
+        histogram[str(n)] = histogram.get(str(n), 0) + 1
+    simulated = sum(r["simulated_s"] for r in ok)
+    wall = sum(r["wall_time_s"] - r["setup_s"] for r in ok)  # the runs, without their setup
+    return stamped(RALLY_SUMMARY_SCHEMA_VERSION, {
+        "rallies": len(rows),
+        "played": len(ok),
+        "errors": len(rows) - len(ok),
+        "played_now": played,
+        "length": _quantiles(lengths),
+        "histogram": histogram,
+        "ends": dict(sorted(ends.items(), key=lambda kv: -kv[1])),
+        "fault_by": by,
+        "shots": sum(len(r["shots"]) for r in ok),
+        "real_time_factor": {
+            **_quantiles([r["real_time_factor"] for r in ok]),
+            "overall": wall / simulated if simulated > 0 else None,
+        },
+        "simulated_s": simulated,
+        "wall_time_s": wall,
+        "setup_s": sum(r["setup_s"] for r in ok),
+        "serves": serves,
+        "failure_reasons": sorted({r["error"] for r in rows if r["status"] == "error"})[:20],
+        "settings": settings,
+        "settings_hash": settings_hash,
+        "wall_s": wall_s,
+        "interrupted": interrupted,
+        "bad_lines": bad_lines,
+        "plot": plot,
+        "parameters": parameters,
     })  # fmt: skip
 
 
@@ -732,7 +853,7 @@ FIELDS: tuple[FieldMap, ...] = (
              "racket")),
     FieldMap(RallyResult, "rally", {
         **_same("", "shots", "max_shots", "reality", "strategy", "robust_options",
-                "simulated_s", "wall_time_s", "scenario"),
+                "simulated_s", "wall_time_s", "setup_s", "scenario"),
         "call": ("end", "fault", "fault_by", "fault_time", "reason"),
         "serve_state": ("serve.state",),
         "serve": ("serve.kind",),
@@ -743,6 +864,22 @@ FIELDS: tuple[FieldMap, ...] = (
         "config": ("replan",),
         "seed": ("camera.seeds",),
     }, omitted=("arm_time", "arm_q")),
+    FieldMap(RallyResult, "rally_row", {
+        **_same("", "shots", "simulated_s", "wall_time_s", "setup_s"),
+        "call": ("end", "fault", "fault_by", "reason"),
+        "serve_id": ("serve_id",),
+    }, omitted=("serve_state", "serve", "ball", "arm_time", "arm_q", "robot_names", "cameras",
+                "config", "reality", "scenario", "max_shots", "seed", "strategy",
+                "robust_options")),
+    FieldMap(ShotRecord, "rally_row", {
+        "robot": ("shots[].hitter",),
+        "hit": ("shots[].time",),
+        "legal": ("shots[].legal",),
+        "landing": ("shots[].landing",),
+        "probability_legal": ("shots[].probability_legal",),
+    }, omitted=("index", "hitter", "racket_position", "racket_normal", "racket_velocity",
+                "target", "planned_landing", "landing_error_m", "edge_margin_m",
+                "net_clearance_m", "replans", "track_started")),
     FieldMap(ShotRecord, "rally", {
         **_same("shots[].", "index", "hit", "landing", "legal", "landing_error_m", "target",
                 "planned_landing", "track_started", "replans"),

@@ -314,6 +314,58 @@ def _robot(plant, context, entry: RobotEntry, cell: RobotCell, where: str) -> Wo
     )
 
 
+def racket_x_range(robot: WorldRobot, blade_radius: float) -> tuple[float, float]:
+    """The x interval (W, m) no point of the robot's blade can ever leave, in any
+    configuration: its arm's base origin (moved along its rail's travel) ± the arm's
+    length — the sum of the distances between consecutive joint origins from the base to
+    the racket frame (a revolute joint turns about its origin, so none can grow) — plus
+    the blade's radius. The ball simulator evaluates a racket's contact guard only while
+    the ball is near this interval."""
+    plant = robot.plant
+    context = plant.CreateDefaultContext()
+    arm = robot.instances[-1]
+    base_body = plant.GetFrameByName(robot.cell.base_frame, arm).body()
+    by_child = {}
+    for instance in (*robot.instances, robot.racket_frame.model_instance()):
+        for index in plant.GetJointIndices(instance):
+            joint = plant.get_joint(index)
+            by_child[int(joint.child_body().index())] = joint
+    body = robot.racket_frame.body()
+    point = robot.racket_frame.GetFixedPoseInBodyFrame().translation()
+    length = 0.0
+    while body.index() != base_body.index():
+        joint = by_child.get(int(body.index()))
+        if joint is None or joint.type_name() not in ("revolute", "weld"):
+            raise CellError(
+                f"robot {robot.name}: cannot bound its reach (joint to {body.name()} is "
+                f"{'missing' if joint is None else joint.type_name()})"
+            )
+        child_origin = joint.frame_on_child().GetFixedPoseInBodyFrame().translation()
+        length += float(np.linalg.norm(point - child_origin))
+        if joint.type_name() == "weld":
+            length += float(np.linalg.norm(joint.X_FM().translation()))
+        point = joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+        body = joint.parent_body()
+    length += float(np.linalg.norm(point))  # to the base body's origin
+    origin = plant.GetFrameByName(robot.cell.base_frame, arm).CalcPoseInWorld(context)
+    x = float(origin.translation()[0])
+    lo = hi = x
+    if robot.cell.has_rail:  # the base moves with the rail's prismatic joints
+        for index in plant.GetJointIndices(robot.instances[0]):
+            joint = plant.get_joint(index)
+            if joint.type_name() != "prismatic":
+                continue
+            R = joint.frame_on_parent().CalcPoseInWorld(context).rotation()
+            along = float((R @ joint.translation_axis())[0])
+            moves = [
+                along * joint.position_lower_limits()[0],
+                along * joint.position_upper_limits()[0],
+            ]
+            lo, hi = lo + min(*moves, 0.0), hi + max(*moves, 0.0)
+    reach = length + blade_radius
+    return lo - reach, hi + reach
+
+
 def _pedestals(plant, entries, cells) -> None:
     """Each cell's pedestal (drawn only), turned to its end."""
     if not plant.geometry_source_is_registered():

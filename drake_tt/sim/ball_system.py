@@ -4,6 +4,7 @@ every contact, and unrestricted-update events that apply the reset maps of
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -34,6 +35,11 @@ from drake_tt.sim.events import (
 )
 from drake_tt.sim.racket import RACKET_STATE_SIZE, RacketState
 from drake_tt.sim.reality import Reality
+
+# How near (m, beyond the ball's radius) the ball must be to a racket's zone for its guard
+# to be evaluated: far more than a step carries the ball (resolving_max_step keeps that
+# under 2r), so the guard is always positive when it starts being evaluated.
+ZONE_MARGIN = 0.1
 
 
 class BallSimulator(LeafSystem):
@@ -72,6 +78,7 @@ class BallSimulator(LeafSystem):
         step_bound: float | None = 1e-3,
         reality: Reality | None = None,
         rackets: int = 1,
+        racket_zones: tuple | None = None,
     ):
         """``step_bound`` (s): a no-op periodic event at this period keeps every
         integrator step this short even in a Simulator whose maximum step was left at
@@ -79,7 +86,10 @@ class BallSimulator(LeafSystem):
         :func:`~drake_tt.sim.runs.resolving_max_step` for faster rackets). ``None``
         leaves the step to the integrator's settings. ``reality``: the measured errors
         of the racket and table maps, drawn at every hit and bounce (None: the model's
-        maps exactly). ``rackets``: how many racket inputs (1 or 2)."""
+        maps exactly). ``rackets``: how many racket inputs (1 or 2). ``racket_zones``:
+        for each racket, an x interval (m) its blade can never leave, or None; its guard
+        is then evaluated only while the ball is within :data:`ZONE_MARGIN` of it (a
+        rally: the far robot's racket is not looked at while the ball is at our end)."""
         super().__init__()
         if rackets not in (1, 2):
             raise ValueError(f"rackets must be 1 or 2, got {rackets}")
@@ -96,6 +106,14 @@ class BallSimulator(LeafSystem):
         names = ["racket_state"] + [f"racket_state_{i}" for i in range(1, rackets)]
         self._racket_ports = [self.DeclareVectorInputPort(n, RACKET_STATE_SIZE) for n in names]
         self._label_rackets = rackets > 1
+        zones = racket_zones or (None,) * rackets
+        if len(zones) != rackets:
+            raise ValueError(f"racket_zones: one per racket ({rackets}), got {len(zones)}")
+        margin = params.ball.radius + ZONE_MARGIN
+        self._zones = [
+            (-math.inf, math.inf) if z is None else (float(z[0]) - margin, float(z[1]) + margin)
+            for z in zones
+        ]
         self.DeclareVectorOutputPort(
             "ball_state",
             BasicVector(BALL_STATE_SIZE),
@@ -188,10 +206,13 @@ class BallSimulator(LeafSystem):
         witnesses = self._witnesses[mode]
         if mode == BallMode.ENDED:
             return witnesses
+        x = context.get_continuous_state_vector()[0]
         return witnesses + [
             w
-            for w, port in zip(self._racket_witnesses, self._racket_ports, strict=True)
-            if port.HasValue(context)
+            for w, port, (lo, hi) in zip(
+                self._racket_witnesses, self._racket_ports, self._zones, strict=True
+            )
+            if lo <= x <= hi and port.HasValue(context)
         ]
 
     # -- guards -----------------------------------------------------------------------
