@@ -258,6 +258,7 @@ def documents(results, tmp_path_factory) -> dict[str, list[dict]]:
                 bad_lines=0,
                 plot="rally_summary.png",
                 parameters=params_to_dict(Params()),
+                serves={"tried": 3, "legal": 2, "not_legal": {"net": 1}},
             )
         ],
     }
