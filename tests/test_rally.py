@@ -184,6 +184,56 @@ def test_the_ball_simulator_names_the_racket_that_struck():
     assert hits[1].position[0] < -0.9
 
 
+def _tracks_of(state: np.ndarray, until: float):
+    """A ball flown alone (no racket) before a camera and the tracking estimator: the
+    tracks it started (track, time) and the ball's events."""
+    from drake_tt.perception.camera import BallCamera, CameraConfig
+    from drake_tt.perception.tracking import TrackingEstimator
+
+    params = Params()
+    builder = DiagramBuilder()
+    ball = builder.AddSystem(BallSimulator(params))
+    camera_config = CameraConfig(seed=3)
+    camera = builder.AddSystem(BallCamera(camera_config))
+    estimator = builder.AddSystem(TrackingEstimator(params, camera_config))
+    builder.Connect(ball.get_output_port(), camera.GetInputPort("ball_state"))
+    builder.Connect(camera.GetOutputPort("detection"), estimator.GetInputPort("detection"))
+    simulator = Simulator(builder.Build())
+    root = simulator.get_mutable_context()
+    ball.set_ball_state(ball.GetMyMutableContextFromRoot(root), state)
+    root.SetAccuracy(1e-6)
+    simulator.AdvanceTo(until)
+    starts = estimator.starts(estimator.GetMyContextFromRoot(root))
+    estimate = estimator.GetOutputPort("estimate").Eval(estimator.GetMyContextFromRoot(root))
+    return starts, ball.events(ball.GetMyContextFromRoot(root)), np.asarray(estimate)
+
+
+def test_the_tracking_estimator_starts_again_after_a_serves_far_bounce():
+    """A serve bounces on the server's half first: the track that started with the ball
+    is given up just after that bounce (the planner plans for a first bounce on its own
+    half), and no other track starts while the ball keeps coming."""
+    from drake_tt.evaluation.real_shots import load_shots
+
+    serve = next(s for s in load_shots("serves") if s.id == 2354)
+    starts, events, estimate = _tracks_of(serve.state, 0.55)
+    far = next(e for e in events if e.kind == EventKind.TABLE)
+    assert far.position[0] > 0.0
+    assert [k for k, _ in starts] == [1, 2]
+    assert starts[0][1] < far.time < starts[1][1] < far.time + 0.03
+    assert estimate[19] == 0.0 and estimate[20] >= 10  # tracking, not yet past a bounce
+
+
+def test_the_tracking_estimator_starts_a_track_for_each_incoming_ball():
+    """A ball going away from the robot is not followed; one coming towards it is, from
+    its first frames."""
+    away = np.array([-1.5, 0.0, 0.3, 5.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    starts, _, estimate = _tracks_of(away, 0.3)
+    assert starts == [] and estimate[20] == 0
+    coming = np.array([1.3, 0.0, 0.3, -5.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    starts, _, estimate = _tracks_of(coming, 0.3)
+    assert [k for k, _ in starts] == [1] and starts[0][1] < 0.06 and estimate[20] > 20
+
+
 # -- one real rally -----------------------------------------------------------------
 
 
