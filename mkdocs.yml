@@ -24,6 +24,7 @@ nav:
   - Planning the return: planning.md
   - Robust returns: robust.md
   - The player loop: player.md
+  - Rallies: rally.md
   - Robot cells and models: robot.md
   - Evaluation on real shots: evaluation.md
   - Gallery: gallery.md

@@ -10,6 +10,7 @@ scenario (two kr6_rail robots), both aiming at the other half's middle, at most 
 3. `perfect`: an exact camera (no noise, latency or dropouts) and free thinking
    (`--compute-ms 0`), the model's bounces.
 
+100 rallies in the first mode (the target's), 30 in the others (``--rallies``).
 Each run's folder (OUT/<mode>) keeps its rallies.jsonl, so an interrupted benchmark
 resumes. Writes benchmarks/results/rallies.json (the three summaries, versions and
 settings) and rallies.png (the length histograms). Takes about an hour on two cores.
@@ -38,18 +39,23 @@ TARGETS = {"median_length_reality": 50, "real_time_factor": 1.0}
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--rallies", type=int, default=100)
+    parser.add_argument(
+        "--rallies",
+        default="reality=100,model=30,perfect=30",
+        help="rallies per mode, MODE=N,... (default reality=100,model=30,perfect=30: the "
+        "reality mode is the target's; the others are reported beside it)",
+    )
     parser.add_argument("--max-shots", type=int, default=50)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("rally_runs"))
-    parser.add_argument("--modes", default=",".join(MODES))
     args = parser.parse_args(argv)
+    counts = {m: int(n) for m, n in (item.split("=") for item in args.rallies.split(","))}
     started = time.perf_counter()
     summaries = {}
-    for mode in args.modes.split(","):
+    for mode, count in counts.items():
         out = args.out / mode
         command = [
-            sys.executable, "-m", "drake_tt", "evaluate", "--rallies", str(args.rallies),
+            sys.executable, "-m", "drake_tt", "evaluate", "--rallies", str(count),
             "--max-shots", str(args.max_shots), "--workers", str(args.workers),
             "--out", str(out), "--no-progress", *MODES[mode],
         ]  # fmt: skip
@@ -70,7 +76,7 @@ def main(argv=None) -> int:
             reality["real_time_factor"]["median"] <= TARGETS["real_time_factor"]
         )
     path = write_result("rallies", {
-        "rallies": args.rallies, "max_shots": args.max_shots, "workers": args.workers,
+        "rallies": counts, "max_shots": args.max_shots, "workers": args.workers,
         "modes": {m: MODES[m] for m in summaries}, "summaries": summaries,
         "targets": TARGETS, "targets_met": met, "wall_time_s": time.perf_counter() - started,
     })  # fmt: skip
@@ -93,12 +99,12 @@ def plot(summaries: dict, path: Path) -> None:
         ax.hist(lengths, bins=np.arange(-0.5, top + 1.5, 1), color="tab:blue")
         median = s["length"]["median"]
         ax.axvline(median, color="k", ls="--", lw=1)
-        ax.set_title(f"{mode}: median {median:g}, mean {s['length']['mean']:.1f} shots",
-                     fontsize=9)  # fmt: skip
+        ax.set_title(f"{mode} ({s['played']} rallies): median {median:g}, mean "
+                     f"{s['length']['mean']:.1f} shots", fontsize=9)  # fmt: skip
         ax.set_xlabel("rally length (shots landed)")
     axes[0].set_ylabel("rallies")
-    fig.suptitle(f"{summaries[next(iter(summaries))]['rallies']} rallies from real serves "
-                 "(D'Ambrosio et al., ICRA 2025, CC-BY 4.0)", fontsize=9)  # fmt: skip
+    fig.suptitle("rallies from real serves (D'Ambrosio et al., ICRA 2025, CC-BY 4.0)",
+                 fontsize=9)  # fmt: skip
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -6,6 +6,7 @@ The entry points, one per job, take the request or state first, then ``params=No
 - :func:`plan_ball` — where, when and how the racket meets a ball (the ball program);
 - :func:`plan_rally` — the ball program, the arm's stroke and the closed-loop check;
 - :func:`play` — one ball played by the player loop (camera, estimator, re-planning);
+- :func:`rally` — two robots, one at each end, play one ball until the first fault;
 - :func:`simulate_ball` — one ball's flight and bounces in the Drake simulator;
 - :func:`evaluate` — many real shots planned and played on Ray (an
   :class:`~drake_tt.evaluation.evaluate.EvaluateConfig` carries its settings);
@@ -62,6 +63,11 @@ _EXPORTS = {
     "PlayResult": "drake_tt.control.player",
     "PlayerConfig": "drake_tt.control.player",
     "play": "drake_tt.control.player",
+    "rally": "drake_tt.control.match",
+    "RallyResult": "drake_tt.control.match",
+    "TargetStrategy": "drake_tt.control.match",
+    "Fault": "drake_tt.sim.rules",
+    "load_scenario": "drake_tt.robot.world",
     "CameraConfig": "drake_tt.perception.camera",
     "EvaluateConfig": "drake_tt.evaluation.evaluate",
     "evaluate": "drake_tt.evaluation.evaluate",

@@ -131,3 +131,11 @@ def test_player_diagram_is_drawn_by_drake(tmp_path):
     run_example("player_diagram.py", tmp_path, "--quick")
     dot = (tmp_path / "player_diagram.dot").read_text()
     assert "camera" in dot and "estimator" in dot and "planner" in dot
+
+
+def test_rally_example_plays_and_writes_its_files(tmp_path):
+    out = run_example("rally.py", tmp_path, "--quick")
+    data = json.loads((tmp_path / "rally_example.json").read_text())
+    assert data["hitters"][:1] == ["a"] and "shots landed" in out
+    assert (tmp_path / "rally.png").stat().st_size > 10_000
+    assert (tmp_path / "rally.html").stat().st_size > 100_000

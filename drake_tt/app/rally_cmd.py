@@ -248,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
         what = f"serve {serve_id}" if is_serve else "launcher ball"
         print(f"rally from {what}: {result.length} shots landed; {result.call.reason}")
         for shot in result.shots:
-            landing = shot.landing.position[0:2].round(2).tolist() if shot.landing else None
+            landing = (shot.landing.position[0:2].round(2) + 0.0).tolist() if shot.landing else None
             p = f", P(legal) {shot.probability_legal:.3f}" if shot.probability_legal else ""
             verdict = {True: "in", False: "fault", None: "in flight"}[shot.legal]
             print(
@@ -256,8 +256,9 @@ def run(args: argparse.Namespace) -> int:
                 f"landed {landing} ({verdict}){p}"
             )
         print(
-            f"simulated {result.simulated_s:.2f} s in {result.wall_time_s:.1f} s "
-            f"({result.real_time_factor:.2f}× real time)"
+            f"simulated {result.simulated_s:.2f} s in "
+            f"{result.wall_time_s - result.setup_s:.1f} s ({result.real_time_factor:.2f}× real "
+            f"time; {result.setup_s:.1f} s of set-up before)"
         )
         for path, what in ((args.json, "JSON"), (args.html, "replay"), (args.plot, "figure")):
             if path:

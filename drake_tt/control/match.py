@@ -163,8 +163,7 @@ class RallyRobot:
     camera: BallCamera
     estimator: TrackingEstimator
     planner: RallyPlanner
-    arm_log: object
-    racket_log: object
+    arm_log: object  # [q, v] of its joints, in its cell's order
 
 
 @dataclass
@@ -195,7 +194,10 @@ def build_rally(
     world = add_world(builder, scenario)
     plant = world.plant
     zones = tuple(racket_x_range(r, params.racket.radius) for r in world.robots)
-    ball = builder.AddSystem(BallSimulator(params, reality=reality, rackets=2, racket_zones=zones))
+    # No step-bounding event: the rally's Simulator sets the integrator's maximum step.
+    ball = builder.AddSystem(
+        BallSimulator(params, step_bound=None, reality=reality, rackets=2, racket_zones=zones)
+    )
     ball.set_name("ball")
     torques = builder.AddSystem(Multiplexer([len(r.actuator_indices) for r in world.robots]))
     torques.set_name("torques")
@@ -260,10 +262,7 @@ def build_rally(
         )
         period = 1.0 / SAMPLE_RATE_HZ
         arm_log = LogVectorOutput(state.get_output_port(), builder, publish_period=period)
-        racket_log = LogVectorOutput(adapter.get_output_port(), builder, publish_period=period)
-        robots.append(
-            RallyRobot(robot, kinematics, camera, estimator, planner, arm_log, racket_log)
-        )
+        robots.append(RallyRobot(robot, kinematics, camera, estimator, planner, arm_log))
     visualizer = None
     if view is not None:
         visualizer, _ = add_live_view(builder, world, ball, view)
@@ -470,10 +469,7 @@ def _record(shot: CalledShot, loop: RallyDiagram, context, run: BallRun, params)
     tracks = r.planner.tracks(r.planner.GetMyContextFromRoot(context))
     before = [tr for tr in tracks if tr[1] <= shot.hit.time]
     track_started, state = (before[-1][1], before[-1][2]) if before else (math.nan, None)
-    racket = r.racket_log.FindLog(context)
-    times, data = racket.sample_times(), racket.data()
-    row = np.array([np.interp(shot.hit.time, times, data[j]) for j in range(data.shape[0])])
-    racket_state = RacketState.from_vector(row)
+    racket_state = _racket_at(r, context, shot.hit.time)
     target = planned = None
     probability = None
     replans = []
@@ -504,6 +500,28 @@ def _record(shot: CalledShot, loop: RallyDiagram, context, run: BallRun, params)
         target=target, planned_landing=planned, landing_error_m=error, edge_margin_m=edge,
         net_clearance_m=clearance, probability_legal=probability, replans=replans,
         track_started=float(track_started),
+    )  # fmt: skip
+
+
+def _racket_at(r: RallyRobot, context, t: float) -> RacketState:
+    """The robot's actual racket at t: its logged joint state (interpolated) through the
+    world plant's forward kinematics."""
+    log = r.arm_log.FindLog(context)
+    times, data = log.sample_times(), log.data()
+    x = np.array([np.interp(t, times, data[j]) for j in range(data.shape[0])])
+    plant = r.robot.plant
+    plant_context = plant.CreateDefaultContext()
+    n = len(r.robot.position_indices)
+    q, v = plant.GetPositions(plant_context), plant.GetVelocities(plant_context)
+    q[r.robot.position_indices], v[r.robot.velocity_indices] = x[:n], x[n:]
+    plant.SetPositions(plant_context, q)
+    plant.SetVelocities(plant_context, v)
+    frame = r.robot.racket_frame
+    X = frame.CalcPoseInWorld(plant_context)
+    V = frame.CalcSpatialVelocityInWorld(plant_context)
+    return RacketState(
+        X.translation().copy(), X.rotation().matrix().copy(),
+        V.translational().copy(), V.rotational().copy(),
     )  # fmt: skip
 
 

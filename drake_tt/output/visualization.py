@@ -330,6 +330,10 @@ class LiveReplay:
         """Draws ``plan``'s return (:func:`planned_return_path`)."""
         draw_planned_return(self.meshcat, planned_return_path(plan, self.params))
 
+    def set_camera(self, camera_in_world: np.ndarray, target_in_world: np.ndarray) -> None:
+        """Points the default camera (W coordinates, m)."""
+        _point_camera(self.meshcat, camera_in_world, target_in_world)
+
     def finish(self, ball: BallRun) -> None:
         """Draws the run's ball path (the trace)."""
         self.meshcat.SetLine("trace", ball.position.T, 2.0, TRACE)
