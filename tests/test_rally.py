@@ -145,6 +145,21 @@ def test_a_scenario_whose_robot_stands_off_its_cell_is_refused_in_one_line(tmp_p
     ) as err:
         add_world(DiagramBuilder(), load_scenario(str(path)))
     assert "\n" not in str(err.value)
+    # A racket model other than the cell's (the planner plans with the cell's own).
+    other = tmp_path / "other_racket.urdf"
+    other.write_text((Path(load_cell("kr6_rail").model_path("racket.urdf"))).read_text())
+    swapped = (
+        open(text)
+        .read()
+        .replace(
+            '{name: b_racket, file: "package://drake_tt_models/racket.urdf"}',
+            f'{{name: b_racket, file: "file://{other}"}}',
+        )
+    )
+    path = tmp_path / "swapped.yaml"
+    path.write_text(swapped)
+    with pytest.raises(CellError, match="robot b's racket is other_racket.urdf in the directives"):
+        add_world(DiagramBuilder(), load_scenario(str(path)))
     one = tmp_path / "one.yaml"
     one.write_text("robots:\n  - {name: a, cell: kr6, end: near}\ndirectives: []\n")
     with pytest.raises(CellError, match="robots must list 2 robots, got 1"):

@@ -177,7 +177,7 @@ def _uri(file_name: str, cell: RobotCell | None = None) -> str:
     if cell is not None and cell.source:
         local = Path(cell.source).parent / file_name
         if local.is_file():
-            return str(local.resolve())
+            return f"file://{local.resolve()}"
     return f"package://{PACKAGE}/{file_name}"
 
 
@@ -240,17 +240,21 @@ def add_world(builder: DiagramBuilder, scenario: RallyScenario, time_step: float
     parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
     where = f"scenario {scenario.source or '(built)'}"
     try:
-        ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
+        added = ProcessModelDirectives(
+            ModelDirectives(directives=scenario.directives), plant, parser
+        )
     except Exception as err:
         text = str(err).strip().splitlines()
         raise CellError(f"{where}: {text[0] if text else type(err).__name__}") from None
     entries = sorted(scenario.robots, key=lambda r: ENDS.index(r.end))
+    files = {info.model_name: Path(info.model_path).resolve() for info in added}
     cells = []
     for entry in entries:
         try:
             cells.append(load_cell(entry.cell))
         except CellError as err:
             raise CellError(f"{where}: robot {entry.name}: {err}") from None
+        _check_models(entry, cells[-1], files, where)
     _pedestals(plant, entries, cells)
     plant.Finalize()
     context = plant.CreateDefaultContext()
@@ -258,6 +262,24 @@ def add_world(builder: DiagramBuilder, scenario: RallyScenario, time_step: float
     for entry, cell in zip(entries, cells, strict=True):
         robots.append(_robot(plant, context, entry, cell, where))
     return World(scenario, plant, scene_graph, tuple(robots))
+
+
+def _check_models(entry: RobotEntry, cell: RobotCell, files: dict, where: str) -> None:
+    """The robot's models in the scenario are its cell's (its planner plans with the
+    cell's own plant): one line naming the first that is not."""
+    keys = [("arm", cell.arm_model), ("racket", cell.racket_model)]
+    if cell.has_rail:
+        keys.insert(0, ("rail", cell.rail_model))
+    for suffix, file_name in keys:
+        name = f"{entry.name}_{suffix}"
+        if name not in files:
+            raise CellError(f"{where}: no model named {name!r} in its directives")
+        expected = cell.model_path(file_name).resolve()
+        if files[name] != expected:
+            raise CellError(
+                f"{where}: robot {entry.name}'s {suffix} is {files[name].name} in the "
+                f"directives, its cell {cell.label} plans with {expected.name}"
+            )
 
 
 def _instance(plant, name: str, where: str) -> ModelInstanceIndex:
