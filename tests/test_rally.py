@@ -32,6 +32,10 @@ def _event(kind, x, y=0.0, z=0.02, racket=None, t=None):
     return e if racket is None else type(e)(**{**e.__dict__, "racket": racket})
 
 
+def _detail(e, detail):
+    return type(e)(**{**e.__dict__, "detail": detail})
+
+
 def _timed(*events):
     """The events at increasing times."""
     return [type(e)(**{**e.__dict__, "time": 0.1 * (i + 1)}) for i, e in enumerate(events)]
@@ -69,9 +73,16 @@ def test_a_clean_rally_counts_its_shots_and_stops_at_max_shots():
         ([_event(RACKET, -1.6, racket=NEAR), _event(RACKET, -1.5, racket=NEAR)],
          Fault.DOUBLE_HIT, NEAR),
         ([_event(RACKET, -1.6, racket=NEAR), _event(RACKET, 0.5, racket=FAR)], Fault.VOLLEY, FAR),
+        # The receiver let the ball come back into the net after its bounce: its miss.
+        ([_event(NET, 0.0, z=0.1)], Fault.MISS, NEAR),
+        # After the receiver's bounce any table contact is the second, even off the top.
+        ([_detail(_event(TABLE, -1.38, z=-0.01), "side")], Fault.SECOND_BOUNCE, NEAR),
+        ([_event(RACKET, -1.6, racket=NEAR), _detail(_event(TABLE, 0.5, z=-0.05), "underside")],
+         Fault.OUT, NEAR),
     ],
     ids=["net", "out-floor", "out-side", "wrong-side", "second-bounce", "miss", "rest",
-         "double-hit", "volley"],
+         "double-hit", "volley", "net-after-the-bounce", "off-the-surface-after-the-bounce",
+         "underside"],
 )  # fmt: skip
 def test_each_fault_ends_the_rally_and_names_who_made_it(tail, fault, by):
     call = call_rally(_timed(*SERVE, *tail), GEOMETRY)
@@ -80,6 +91,21 @@ def test_each_fault_ends_the_rally_and_names_who_made_it(tail, fault, by):
     assert call.reason
     if fault in (Fault.NET, Fault.OUT, Fault.WRONG_SIDE):
         assert call.shots[-1].legal is False  # the striker's shot is the fault
+
+
+def test_serve_faults_are_the_servers():
+    struck = call_rally(_timed(_event(RACKET, 1.5, racket=FAR)), GEOMETRY)
+    assert (struck.fault, struck.fault_by) == (Fault.DOUBLE_HIT, FAR)
+    floor = call_rally(_timed(_event(FLOOR, -2.0, z=-0.74)), GEOMETRY)
+    assert (floor.fault, floor.fault_by) == (Fault.OUT, FAR)
+
+
+def test_an_edge_ball_is_good():
+    """The top edges are part of the playing surface (the ball's centre is then beyond
+    the top's footprint)."""
+    edge = _detail(_event(TABLE, 1.38, z=0.01), "edge")
+    call = call_rally(_timed(*SERVE, _event(RACKET, -1.6, racket=NEAR), edge), GEOMETRY)
+    assert call.end is RallyEnd.UNDECIDED and call.shots[0].legal
 
 
 def test_a_serve_must_bounce_first_on_the_servers_half():
@@ -160,6 +186,10 @@ def test_a_scenario_whose_robot_stands_off_its_cell_is_refused_in_one_line(tmp_p
     path.write_text(swapped)
     with pytest.raises(CellError, match="robot b's racket is other_racket.urdf in the directives"):
         add_world(DiagramBuilder(), load_scenario(str(path)))
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(open(text).read().replace("end: far", "end: near"))
+    with pytest.raises(CellError, match="one near and one far"):
+        load_scenario(str(twice))
     one = tmp_path / "one.yaml"
     one.write_text("robots:\n  - {name: a, cell: kr6, end: near}\ndirectives: []\n")
     with pytest.raises(CellError, match="robots must list 2 robots, got 1"):
@@ -274,6 +304,10 @@ def test_a_rally_is_played_through_and_each_return_is_the_others_ball(played):
         assert (shot.hit.position[0] > 0) == (shot.hitter == FAR)
         assert shot.legal and (shot.landing.position[0] > 0) == (shot.hitter == NEAR)
         assert shot.landing_error_m < 0.25
+        # The plan's landing and its re-plans' are in W, as the landing is.
+        assert np.linalg.norm(shot.planned_landing - shot.landing.position[0:2]) < 0.25
+        last = [p for p in shot.replans if p.landing is not None][-1]
+        assert np.linalg.norm(last.landing - shot.landing.position[0:2]) < 0.3
         assert shot.net_clearance_m > 0.0 and shot.edge_margin_m > 0.0
         # The actual racket (the world plant's) met the ball where the event says.
         gap = np.linalg.norm(shot.racket_position - shot.hit.position)
@@ -352,3 +386,23 @@ def test_the_rally_command_writes_its_json_replay_and_figure(tmp_path, capsys):
     assert (tmp_path / "rally.png").stat().st_size > 10_000
     assert "meshcat" in (tmp_path / "rally.html").read_text()[:5000].lower()
     assert "shots landed" in printed and "real time" in printed
+
+
+def test_only_serves_legal_under_the_model_start_a_rally():
+    """Serves 2300 and 2205 are not legal when flown alone in the model: a random serve
+    and the rally benchmark's sample skip such serves."""
+    from drake_tt.app.rally_cmd import _serve
+    from drake_tt.evaluation.rallies import RallyRunConfig, is_legal_serve, legal_serves
+    from drake_tt.evaluation.real_shots import load_shots
+
+    by_id = {s.id: s for s in load_shots("serves")}
+    params = Params()
+    assert not is_legal_serve(by_id[2300].state, params)
+    assert is_legal_serve(by_id[2354].state, params)
+    assert not is_legal_serve(by_id[2205].state, params)
+    state, is_serve, serve_id = _serve("random", 1)  # seed 1 draws 2205 first, then 1089
+    assert is_serve and serve_id == 1089 and is_legal_serve(state, params)
+    kept, info = legal_serves(RallyRunConfig(out="unused", rallies=4, seed=1))
+    assert len(kept) == 4 and all(is_legal_serve(s.state, params) for s in kept)
+    assert kept[0].id == 1089 and 2205 not in [s.id for s in kept]
+    assert info["tried"] == 4 + sum(info["not_legal"].values())

@@ -29,7 +29,11 @@ from drake_tt.app.common import UsageError
 
 log = logging.getLogger(__name__)
 
-_LIBRARY_NAMES = ("cell", "params")  # library parameters that are options of the same name
+_LIBRARY_NAMES = (
+    "cell",
+    "params",
+    "scenario",
+)  # library parameters that are options of the same name
 
 COMMANDS = {
     "simulate": simulate_cmd,

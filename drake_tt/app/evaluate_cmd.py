@@ -136,7 +136,10 @@ FLAGS = {
 
 # The flag of each RallyRunConfig field a library error may name (the CLI checks the
 # numbers in their units first).
-RALLY_FLAGS = {"out": "--out", "address": "--address", "strategy": "--target-strategy"}
+RALLY_FLAGS = {
+    "out": "--out", "address": "--address", "strategy": "--target-strategy",
+    "rallies": "--rallies",
+}  # fmt: skip
 
 
 def _compute_s(args: argparse.Namespace) -> float | None:
@@ -235,7 +238,20 @@ def _run_rallies(args: argparse.Namespace) -> int:
 
     if args.cell is not None:
         raise UsageError("--cell: not with --rallies (the scenario names the robots' cells)")
-    load_scenario(args.scenario)
+    for flag, given in (
+        ("--sample", args.sample is not None),
+        ("--target", list(args.target) != [0.9, 0.0]),
+        ("--time", args.time != 0.45),
+    ):
+        if given:
+            raise UsageError(f"{flag}: only with --data (a rally's robots choose their targets)")
+    # The world is built here once, as every worker will: a scenario whose models do not
+    # load is refused before Ray starts.
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_tt.robot.world import add_world
+
+    add_world(DiagramBuilder(), load_scenario(args.scenario))
     for name, value, lo, hi in (
         ("--rallies", args.rallies, 1, MAX_RALLIES),
         ("--max-shots", args.max_shots, 1, 1000),

@@ -10,6 +10,7 @@ import numpy as np
 
 from drake_tt.app import common, play_cmd
 from drake_tt.app.common import UsageError
+from drake_tt.robot.cell import CellError
 
 # The launcher's ball: leaves the far end towards the near robot with topspin, to bounce
 # on the near half (the report's rally ball).
@@ -49,8 +50,9 @@ def add_parser(sub) -> None:
         "--serve",
         default="random",
         metavar=SERVE_CHOICES,
-        help="the first ball: a real serve's record number, a random one (by --seed), or "
-        "'launcher' (a topspin ball launched from the far end; default random)",
+        help="the first ball: a real serve's record number, a random one (by --seed, among "
+        "the serves legal under the model), or 'launcher' (a topspin ball launched from the "
+        "far end; default random)",
     )
     parser.add_argument(
         "--max-shots",
@@ -139,7 +141,12 @@ def _serve(text: str, seed: int):
         return np.array(LAUNCHER_BALL), False, None
     serves = load_shots("serves")
     if text == "random":
-        shot = serves[int(np.random.default_rng(seed).integers(len(serves)))]
+        from drake_tt.evaluation.rallies import RallyRunConfig, legal_serves
+
+        # The first serve of `evaluate --rallies --seed SEED`: the serves in the seed's
+        # order, the first legal under the model (one that touches the net or misses a
+        # half there would end the rally before it starts).
+        (shot,), _ = legal_serves(RallyRunConfig(out="", rallies=1, seed=seed))
         return shot.state, True, shot.id
     try:
         number = int(text)
@@ -196,7 +203,10 @@ def run(args: argparse.Namespace) -> int:
         names = args.cells.split(",")
         if len(names) != 2 or not all(names):
             raise UsageError(f"--cells {args.cells!r}: must be two cells, NEAR,FAR")
-        scenario = scenario_for_cells(*names)
+        try:
+            scenario = scenario_for_cells(*names)
+        except CellError as err:
+            raise UsageError(f"--cells: {str(err).removeprefix('cell: ')}") from None
     else:
         scenario = load_scenario(args.scenario)
     ball, is_serve, serve_id = _serve(args.serve, args.seed)
@@ -249,7 +259,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"rally from {what}: {result.length} shots landed; {result.call.reason}")
         for shot in result.shots:
             landing = (shot.landing.position[0:2].round(2) + 0.0).tolist() if shot.landing else None
-            p = f", P(legal) {shot.probability_legal:.3f}" if shot.probability_legal else ""
+            p = shot.probability_legal
+            p = "" if p is None else f", P(legal) {p:.3f}"
             verdict = {True: "in", False: "fault", None: "in flight"}[shot.legal]
             print(
                 f"  shot {shot.index:2d} robot {shot.robot} at {shot.hit.time:6.3f} s: "

@@ -41,7 +41,7 @@ from drake_tt.perception.tracking import TrackingEstimator
 from drake_tt.planning.ball_types import PlannerOptions
 from drake_tt.planning.robust_types import RobustOptions
 from drake_tt.planning.target_types import GRID_T, PLAYER_GRID, TargetOptions
-from drake_tt.robot.cell import load_cell
+from drake_tt.robot.cell import CellError, load_cell
 from drake_tt.robot.scene import ArmKinematics, make_arm_plant
 from drake_tt.robot.world import (
     ENDS,
@@ -397,7 +397,13 @@ def rally(
         grid = replace(
             grid, xs=(CENTER_TARGET[0],), ys=(CENTER_TARGET[1],), times=GRID_T, weight=0.0
         )
-    cells = {r.end: load_cell(r.cell) for r in scenario.robots}
+    cells = {}
+    for entry in scenario.robots:
+        try:
+            cells[entry.end] = load_cell(entry.cell)
+        except CellError as err:
+            where = scenario.source or "(built)"
+            raise CellError(f"scenario {where}: robot {entry.name}: {err}") from None
     options = tuple(
         PlannerOptions.for_cell(cells[end], robust=robust, auto_target=grid) for end in ENDS
     )
@@ -468,13 +474,25 @@ def _record(shot: CalledShot, loop: RallyDiagram, context, run: BallRun, params)
     end = r.robot.end
     tracks = r.planner.tracks(r.planner.GetMyContextFromRoot(context))
     before = [tr for tr in tracks if tr[1] <= shot.hit.time]
-    track_started, state = (before[-1][1], before[-1][2]) if before else (math.nan, None)
+    track, state = (before[-1][0], before[-1][2]) if before else (0, None)
+    # When the estimator started following this ball (the planner starts on it at its
+    # next update).
+    starts = dict(r.estimator.starts(r.estimator.GetMyContextFromRoot(context)))
+    track_started = starts.get(track, math.nan)
     racket_state = _racket_at(r, context, shot.hit.time)
     target = planned = None
     probability = None
     replans = []
     if state is not None:
-        replans = list(state.replans)
+        # In W, as every position of the record (the far robot planned in its own frame).
+        replans = [
+            replace(
+                p,
+                landing=None if p.landing is None else _point_in_world(p.landing, end),
+                hit_point=None if p.hit_point is None else _in_world(p.hit_point, end),
+            )
+            for p in state.replans
+        ]
         aim = state.chosen[0] if state.chosen is not None else None
         if aim is None and r.planner.target is not None:
             aim = r.planner.target
@@ -523,6 +541,14 @@ def _racket_at(r: RallyRobot, context, t: float) -> RacketState:
         X.translation().copy(), X.rotation().matrix().copy(),
         V.translational().copy(), V.rotational().copy(),
     )  # fmt: skip
+
+
+def _in_world(p, end: str) -> np.ndarray:
+    """A point (3) of the robot at ``end``'s frame in W."""
+    p = np.array(p, dtype=float)
+    if end == "far":
+        p[0:2] *= -1.0
+    return p
 
 
 def _point_in_world(xy, end: str) -> np.ndarray:

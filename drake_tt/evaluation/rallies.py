@@ -182,25 +182,54 @@ def legal_serves(config: RallyRunConfig) -> tuple[list, dict]:
     first on the server's half, then on the receiver's (a serve that touches the net or
     misses a half in the model would end the rally before either robot plays). Returns
     them and how many were tried, kept and left out (by the fault)."""
-    from drake_tt.sim.rules import NEAR, Fault, call_rally
-    from drake_tt.sim.simulator import simulate_ball
-
     params = load_params(config.params)
     serves = read_shot_file(data_path("serves")).shots
     order = sample_shots(serves, len(serves), config.seed)
+    if config.rallies > len(order):
+        raise EvaluateError(
+            "rallies", f"{config.rallies} is more than the {len(order)} real serves towards the "
+            "near robot",
+        )  # fmt: skip
     np.random.default_rng(config.seed).shuffle(order)
     kept, left_out, tried = [], {}, 0
     for shot in order:
         if len(kept) == config.rallies:
             break
         tried += 1
-        call = call_rally(simulate_ball(shot.state, params, duration=2.0).events, params.geometry)
-        if call.fault in (Fault.SECOND_BOUNCE, Fault.MISS) and call.fault_by == NEAR:
-            kept.append(shot)  # reached the receiver after a legal serve
+        call = serve_call(shot.state, params)
+        if _legal(call):
+            kept.append(shot)
         else:
             key = "none" if call.fault is None else call.fault.value
             left_out[key] = left_out.get(key, 0) + 1
+    if len(kept) < config.rallies:
+        raise EvaluateError(
+            "rallies", f"{config.rallies} asked for, but only {len(kept)} of the {len(order)} "
+            "real serves are legal under the model",
+        )  # fmt: skip
     return kept, {"tried": tried, "legal": len(kept), "not_legal": left_out}
+
+
+def serve_call(state, params):
+    """The rules' call on a serve flown alone (no robot), from the far end."""
+    from drake_tt.sim.rules import call_rally
+    from drake_tt.sim.simulator import simulate_ball
+
+    return call_rally(simulate_ball(state, params, duration=2.0).events, params.geometry)
+
+
+def _legal(call) -> bool:
+    """Flown alone, a legal serve reaches the receiver after bouncing on both halves:
+    its rally ends with the receiver's fault."""
+    from drake_tt.sim.rules import NEAR, Fault
+
+    return call.fault in (Fault.SECOND_BOUNCE, Fault.MISS) and call.fault_by == NEAR
+
+
+def is_legal_serve(state, params) -> bool:
+    """Whether a serve, flown alone, bounces on the server's half and then on the
+    receiver's."""
+    return _legal(serve_call(state, params))
 
 
 class RallyWorker:
@@ -220,7 +249,9 @@ class RallyWorker:
         from drake_tt.planning.robust import measured_reality
 
         c = self.config
-        seed = (c.seed * 1_000_003 + rally_id) % 2**31
+        # Even seeds: the far robot's camera takes the next one (rally.rally), so no two
+        # rallies' cameras share a noise sequence.
+        seed = (c.seed * 1_000_003 + 2 * rally_id) % 2**31
         try:
             camera = CameraConfig(noise_m=c.noise_m, latency_s=c.latency_s, dropout=c.dropout,
                                   seed=seed)  # fmt: skip

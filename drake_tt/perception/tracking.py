@@ -7,9 +7,12 @@ it stands at x < 0):
 
 - the ball's speed along x is the slope of a line through the last
   :data:`TRACK_WINDOW` detections (at σ = 3 mm and 150 Hz its noise is ≈ 0.1 m/s);
-- when it falls below −:data:`INCOMING_SPEED` after the ball was going away (or at the
-  start) a new track starts: a fresh filter, fed from the next detection on;
-- above +:data:`INCOMING_SPEED` the ball is going away and the filter is fed no more;
+- when it falls below −v_gate after the ball was going away (or at the start) a new
+  track starts: a fresh filter, fed from the next detection on;
+- above +v_gate the ball is going away and the filter is fed no more;
+- v_gate is :data:`INCOMING_SPEED`, or :data:`GATE_SIGMAS` σ of the slope for a camera
+  so noisy that this is more (σ above 7 mm at 150 Hz), so that noise alone never
+  turns the gate;
 - a bounce on the far half (a serve's first, on the server's side) starts a new track just
   after it, so that every track's first table contact ahead is on our half, the contact
   sequence the planner plans for.
@@ -21,6 +24,7 @@ afresh on each new one.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +35,7 @@ from drake_tt.perception.records import Record
 
 TRACK_WINDOW = 6  # detections in the line whose slope is the ball's speed along x
 INCOMING_SPEED = 1.5  # m/s along x: towards us below −this, away above +this
+GATE_SIGMAS = 6.0  # a noisier camera's gate: this many σ of the slope, when above it
 
 
 @dataclass
@@ -45,6 +50,15 @@ class _TrackState(_EstimatorState):
             copy.deepcopy(self.filter), self.last_sequence, self.history, self.track,
             self.incoming, self.window, self.starts,
         )  # fmt: skip
+
+
+def gate_speed(noise_m: float, period_s: float) -> float:
+    """The gate's speed (m/s): :data:`INCOMING_SPEED`, or :data:`GATE_SIGMAS` σ of the
+    line's slope when that is more (σ / (Δt √Σk²), Σ over the window's offsets k from its
+    middle)."""
+    k = np.arange(TRACK_WINDOW) - 0.5 * (TRACK_WINDOW - 1)
+    sigma = noise_m / (period_s * math.sqrt(float(k @ k)))
+    return max(INCOMING_SPEED, GATE_SIGMAS * sigma)
 
 
 def slope(window) -> float | None:
@@ -64,6 +78,7 @@ class TrackingEstimator(BallEstimator):
 
     def __init__(self, params, camera, config=None):
         super().__init__(params, camera, config)
+        self.gate = gate_speed(camera.noise_m, camera.period)
         self.DeclareVectorOutputPort(
             "track", BasicVector(1), self._Track, {self.all_state_ticket()}
         )
@@ -84,10 +99,10 @@ class TrackingEstimator(BallEstimator):
         speed = slope(window)
         track, incoming, starts = old.track, old.incoming, old.starts
         new_filter = old.filter
-        if speed is not None and speed < -INCOMING_SPEED and not incoming:
+        if speed is not None and speed < -self.gate and not incoming:
             track, incoming, new_filter = track + 1, True, self._fresh()
             starts = starts.append((track, t))
-        elif speed is not None and speed > INCOMING_SPEED:
+        elif speed is not None and speed > self.gate:
             incoming = False
         elif incoming:
             new_filter = copy.deepcopy(old.filter)

@@ -37,7 +37,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tt.robot.cell import CellError, RobotCell, load_cell, models_dir
+from drake_tt.robot.cell import CellError, RobotCell, _yaml_problem, load_cell, models_dir
 from drake_tt.robot.scene import PEDESTAL_COLOR, pedestal
 
 ENDS = ("near", "far")
@@ -102,17 +102,30 @@ def load_scenario(name_or_file: str | None = None) -> RallyScenario:
                 f"{', '.join(shipped_scenarios())}; or give a .yaml file)"
             )
     if not path.is_file():
-        raise CellError(f"scenario: {str(path)!r}: no such file")
+        what = "a directory" if path.is_dir() else "no such file"
+        raise CellError(f"scenario: {str(path)!r}: {what}")
     return _load_cached(str(path.resolve()))
 
 
 @lru_cache(maxsize=8)
 def _load_cached(path: str) -> RallyScenario:
+    import yaml
+
+    where = f"scenario {path}"
     try:
-        scenario = yaml_load_typed(schema=RallyScenario, data=Path(path).read_text())
+        text = Path(path).read_text()
+        data = yaml.safe_load(text.replace("!Rpy", ""))
+    except UnicodeDecodeError:
+        raise CellError(f"{where}: not a text (YAML) file") from None
+    except yaml.YAMLError as err:
+        raise CellError(f"{where}: not valid YAML: {_yaml_problem(err)}") from None
+    if not isinstance(data, dict):
+        raise CellError(f"{where}: must be a mapping with robots and directives")
+    try:
+        scenario = yaml_load_typed(schema=RallyScenario, data=text)
     except Exception as err:  # Drake's loader: RuntimeError, ValueError, ...
-        text = str(err).strip().splitlines()
-        raise CellError(f"scenario {path}: {text[0] if text else type(err).__name__}") from None
+        lines = str(err).strip().splitlines()
+        raise CellError(f"{where}: {lines[0] if lines else type(err).__name__}") from None
     scenario.source = path
     check_scenario(scenario)
     return scenario

@@ -8,8 +8,9 @@ return must bounce first on the other half (ITTF Handbook 2.5–2.10, without le
 simulated ball's run ends when it touches the net).
 
 :func:`call_rally` reads the events in order and returns the shots and the first fault.
-A bounce counts when the ball's centre is over the playing surface (lines included); a
-table contact off it (the side or underside of the top) is out.
+A bounce counts on the playing surface: the top or its top edges (an edge ball is good); a
+contact with the side or the underside of the top is out. Any table contact after the
+receiver's bounce is its second bounce.
 """
 
 from __future__ import annotations
@@ -75,6 +76,16 @@ def half_of(x: float) -> int:
     return NEAR if x < 0.0 else FAR
 
 
+def on_playing_surface(event: ContactEvent, geometry: TableGeometry) -> bool:
+    """A table contact on the playing surface: the top or its top edges (ITTF 2.1.3: the
+    edges of the top are part of it); the sides and the underside of the top are not. An
+    event without the simulator's detail is judged by where its centre is: over the top,
+    not below it."""
+    if event.detail:
+        return event.detail in ("surface", "edge")
+    return is_over_table(event.position, geometry) and float(event.position[2]) >= 0.0
+
+
 def call_rally(
     events,
     geometry: TableGeometry,
@@ -100,17 +111,23 @@ def call_rally(
         receiver = 1 - striker
         who = "the serve" if not shots else f"robot {striker}'s shot {len(shots) - 1}"
         if event.kind == EventKind.TABLE:
-            on_surface = is_over_table(event.position, geometry)
             half = half_of(float(event.position[0]))
-            if not on_surface:
-                return fault(Fault.OUT, striker, event, f"{who} struck the table off its surface")
+            if stage == "strike":  # any table contact now is the ball's second
+                return fault(
+                    Fault.SECOND_BOUNCE, receiver, event,
+                    f"robot {receiver} let the ball bounce a second time",
+                )  # fmt: skip
+            if not on_playing_surface(event, geometry):
+                return fault(
+                    Fault.OUT, striker, event, f"{who} struck the table off its playing surface"
+                )
             if stage == "serve":
                 if half != server:
                     return fault(
                         Fault.SERVE, server, event, "the serve bounced first on the receiver's half"
                     )
                 stage = "bounce"
-            elif stage == "bounce":
+            else:
                 if half != receiver:
                     return fault(Fault.WRONG_SIDE, striker, event, f"{who} bounced on its own half")
                 stage = "strike"
@@ -120,11 +137,6 @@ def call_rally(
                         return RallyCall(
                             tuple(shots), RallyEnd.MAX_SHOTS, reason=f"{len(shots)} shots played"
                         )
-            else:
-                return fault(
-                    Fault.SECOND_BOUNCE, receiver, event,
-                    f"robot {receiver} let the ball bounce a second time",
-                )  # fmt: skip
         elif event.kind == EventKind.RACKET:
             hitter = event.racket if event.racket is not None else NEAR
             if stage == "strike" and hitter == receiver:
