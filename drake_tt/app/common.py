@@ -197,6 +197,11 @@ def add_params(parser: argparse.ArgumentParser) -> None:
 def add_common(parser: argparse.ArgumentParser) -> None:
     add_cell(parser)
     add_params(parser)
+    add_outputs(parser)
+
+
+def add_outputs(parser: argparse.ArgumentParser) -> None:
+    """--json, --html and --meshcat."""
     parser.add_argument(
         "--json", metavar="PATH", help="write results as JSON to PATH ('-' for stdout)"
     )

@@ -29,6 +29,45 @@ def add_parser(sub) -> None:
     )
     common.add_ball_state(parser)
     common.add_goal(parser, auto=True)
+    add_camera_and_planner(parser)
+    parser.add_argument(
+        "--plan-once",
+        action="store_true",
+        help="plan once from the first confident estimate, never re-plan",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="the camera's random seed, 0 to 2^32 - 1 (default 0)"
+    )
+    parser.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="write a figure: the estimate (±1σ) against the truth, and the re-plans over time",
+    )
+    parser.add_argument(
+        "--robust-estimate",
+        action="store_true",
+        help="the robust margins count the estimate's covariance too (carried to the hit); "
+        "off by default: measured on real shots, the plans then move as the estimate "
+        "sharpens and fewer returns are legal (docs/robust.md)",
+    )
+    parser.add_argument(
+        "--reality",
+        action="store_true",
+        help="the simulated racket and table carry the measured errors: each hit adds a "
+        "residual resampled from the shipped bounces, each table bounce draws its "
+        "restitution in [0.93, 0.94] (seeded by --seed)",
+    )
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (it goes to standard error, over simulated time)",
+    )
+    common.add_robust(parser)
+    common.add_common(parser)
+
+
+def add_camera_and_planner(parser) -> None:
+    """The camera's and the planner's options of the player loop (``play``, ``rally``)."""
     parser.add_argument(
         "--noise-mm",
         type=float,
@@ -72,40 +111,45 @@ def add_parser(sub) -> None:
         help="the compute time each plan is charged before its stroke takes effect, 0 to "
         "1000 ms (default: each plan's measured wall time)",
     )
-    parser.add_argument(
-        "--plan-once",
-        action="store_true",
-        help="plan once from the first confident estimate, never re-plan",
-    )
-    parser.add_argument(
-        "--seed", type=int, default=0, help="the camera's random seed, 0 to 2^32 - 1 (default 0)"
-    )
-    parser.add_argument(
-        "--plot",
-        metavar="FILE.png",
-        help="write a figure: the estimate (±1σ) against the truth, and the re-plans over time",
-    )
-    parser.add_argument(
-        "--robust-estimate",
-        action="store_true",
-        help="the robust margins count the estimate's covariance too (carried to the hit); "
-        "off by default: measured on real shots, the plans then move as the estimate "
-        "sharpens and fewer returns are legal (docs/robust.md)",
-    )
-    parser.add_argument(
-        "--reality",
-        action="store_true",
-        help="the simulated racket and table carry the measured errors: each hit adds a "
-        "residual resampled from the shipped bounces, each table bounce draws its "
-        "restitution in [0.93, 0.94] (seeded by --seed)",
-    )
-    parser.add_argument(
-        "--no-progress",
-        action="store_true",
-        help="no progress bar (it goes to standard error, over simulated time)",
-    )
-    common.add_robust(parser)
-    common.add_common(parser)
+
+
+def camera_and_config(args, replan: bool = True):
+    """(CameraConfig, PlayerConfig) of those options and --seed, each bad value one line
+    in the flag's words and units."""
+    from drake_tt.control.player import PlayerConfig, PlayerConfigError
+    from drake_tt.perception.camera import CameraConfig, CameraConfigError
+
+    try:
+        camera = CameraConfig(
+            rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,
+            latency_s=args.latency_ms * 1e-3, dropout=args.dropout, seed=args.seed,
+        )  # fmt: skip
+        config = PlayerConfig(
+            replan_rate_hz=args.replan_rate, replan=replan,
+            compute_s=None if args.compute_ms is None else args.compute_ms * 1e-3,
+        )  # fmt: skip
+    except (CameraConfigError, PlayerConfigError) as err:
+        raise _flag_error(err) from None
+    return camera, config
+
+
+def reality_and_replay(args, params, live_note: str):
+    """The simulator's measured errors of --reality (seeded by --seed; None without it)
+    and the Meshcat replay of --html / --meshcat (None without them; a live one waits
+    for a browser first)."""
+    reality = None
+    if args.reality:
+        from drake_tt.planning.robust import measured_reality
+
+        reality = measured_reality(params).with_seed(args.seed)
+    replay = None
+    if args.html or args.meshcat:
+        from drake_tt.output.visualization import LiveReplay, start_meshcat
+
+        replay = LiveReplay(start_meshcat(), params, live=bool(args.meshcat))
+        if args.meshcat:
+            common.wait_for_browser(replay.meshcat, live_note)
+    return reality, replay
 
 
 PROGRESS_LINE_S = 2.0  # s of wall time between progress lines when not on a terminal
@@ -175,9 +219,8 @@ class _Progress:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_tt.control.player import PlayerConfig, PlayerConfigError, play
+    from drake_tt.control.player import play
     from drake_tt.core.params import load_params
-    from drake_tt.perception.camera import CameraConfig, CameraConfigError
     from drake_tt.planning.ball_program import BallRequest
 
     params = load_params(args.params)
@@ -202,33 +245,12 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(
                 f"--plot {args.plot!r}: the file's extension must be one of {', '.join(kinds)}"
             )
-    try:
-        camera = CameraConfig(
-            rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,
-            latency_s=args.latency_ms * 1e-3, dropout=args.dropout, seed=args.seed,
-        )  # fmt: skip
-        config = PlayerConfig(
-            replan_rate_hz=args.replan_rate, replan=not args.plan_once,
-            compute_s=None if args.compute_ms is None else args.compute_ms * 1e-3,
-        )  # fmt: skip
-    except (CameraConfigError, PlayerConfigError) as err:
-        raise _flag_error(err) from None
+    camera, config = camera_and_config(args, replan=not args.plan_once)
     cell = load_cell(args.cell)
     from drake_tt.planning.ball_types import PlannerOptions
 
     options = PlannerOptions.for_cell(cell, robust=robust, auto_target=auto_target)
-    reality = None
-    if args.reality:
-        from drake_tt.planning.robust import measured_reality
-
-        reality = measured_reality(params).with_seed(args.seed)
-    replay = None
-    if args.html or args.meshcat:
-        from drake_tt.output.visualization import LiveReplay, start_meshcat
-
-        replay = LiveReplay(start_meshcat(), params, live=bool(args.meshcat))
-        if args.meshcat:
-            common.wait_for_browser(replay.meshcat, "the player is drawn live")
+    reality, replay = reality_and_replay(args, params, "the player is drawn live")
     with _Progress(disabled=args.no_progress) as progress:
         request = BallRequest(state, target, flight_time)
         result = play(

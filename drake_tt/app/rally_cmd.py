@@ -85,21 +85,7 @@ def add_parser(sub) -> None:
         metavar="T",
         help="with --target-strategy fixed: the flight time from the hit to the landing, s",
     )
-    for flag, default, unit, text in (
-        ("--noise-mm", 3.0, "MM", "camera noise σ per axis, mm (default 3)"),
-        ("--camera-rate", 150.0, "HZ", "camera frame rate, Hz (default 150)"),
-        ("--latency-ms", 20.0, "MS", "camera latency, ms (default 20)"),
-        ("--dropout", 0.02, "P", "probability that a frame has no detection (default 0.02)"),
-        ("--replan-rate", 50.0, "HZ", "re-plans per second once confident (default 50)"),
-    ):
-        parser.add_argument(flag, type=float, default=default, metavar=unit, help=text)
-    parser.add_argument(
-        "--compute-ms",
-        type=float,
-        default=None,
-        metavar="MS",
-        help="the compute time each plan is charged, 0 to 1000 ms (default: measured)",
-    )
+    play_cmd.add_camera_and_planner(parser)
     parser.add_argument(
         "--seed",
         type=int,
@@ -120,17 +106,7 @@ def add_parser(sub) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress on stderr")
     common.add_robust(parser)
     common.add_params(parser)
-    parser.add_argument(
-        "--json", metavar="PATH", help="write every shot as JSON to PATH ('-' for stdout)"
-    )
-    parser.add_argument(
-        "--html", metavar="PATH", help="write a self-contained Meshcat replay of the rally"
-    )
-    parser.add_argument(
-        "--meshcat",
-        action="store_true",
-        help="show the rally live in Meshcat and keep serving it until Ctrl-C",
-    )
+    common.add_outputs(parser)
 
 
 def _serve(text: str, seed: int):
@@ -164,9 +140,7 @@ def _serve(text: str, seed: int):
 
 def run(args: argparse.Namespace) -> int:
     from drake_tt.control.match import MAX_SHOTS, TargetStrategy, rally
-    from drake_tt.control.player import PlayerConfig, PlayerConfigError
     from drake_tt.core.params import load_params
-    from drake_tt.perception.camera import CameraConfig, CameraConfigError
     from drake_tt.robot.world import load_scenario, scenario_for_cells
 
     params = load_params(args.params)
@@ -210,29 +184,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         scenario = load_scenario(args.scenario)
     ball, is_serve, serve_id = _serve(args.serve, args.seed)
-    try:
-        camera = CameraConfig(
-            rate_hz=args.camera_rate, noise_m=args.noise_mm * 1e-3,
-            latency_s=args.latency_ms * 1e-3, dropout=args.dropout, seed=args.seed,
-        )  # fmt: skip
-        config = PlayerConfig(
-            replan_rate_hz=args.replan_rate,
-            compute_s=None if args.compute_ms is None else args.compute_ms * 1e-3,
-        )
-    except (CameraConfigError, PlayerConfigError) as err:
-        raise play_cmd._flag_error(err) from None
-    reality = None
-    if args.reality:
-        from drake_tt.planning.robust import measured_reality
-
-        reality = measured_reality(params).with_seed(args.seed)
-    replay = None
-    if args.html or args.meshcat:
-        from drake_tt.output.visualization import LiveReplay, start_meshcat
-
-        replay = LiveReplay(start_meshcat(), params, live=bool(args.meshcat))
-        if args.meshcat:
-            common.wait_for_browser(replay.meshcat, "the rally is drawn live")
+    camera, config = play_cmd.camera_and_config(args)
+    reality, replay = play_cmd.reality_and_replay(args, params, "the rally is drawn live")
     progress = _Progress(args.no_progress, args.max_shots)
     result = rally(
         ball, is_serve, params, scenario, camera, config, strategy=strategy, target=target,

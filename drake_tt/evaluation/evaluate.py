@@ -564,6 +564,36 @@ def _start_ray(config: EvaluateConfig):
 
 
 def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings) -> bool:
+    crash = os.environ.get(CRASH_HOOK, "")
+    return stream_on_ray(
+        config, ShotWorker,
+        (config.cell, config.params, config.target, config.flight_time, config.noise_m,
+         row_settings, crash, config.compute_s),
+        todo, lambda shot: (shot.id, shot.state.tolist()),
+        lambda shot, reason: evaluate_row_json(shot.id, shot.state, None, row_settings,
+                                               shot_error_json(reason)),
+        dump_row, results_path, total, progress, tqdm, "shot",
+    )  # fmt: skip
+
+
+def stream_on_ray(
+    config,
+    worker_class,
+    worker_args: tuple,
+    todo: list,
+    call_args,
+    error_row,
+    dump,
+    results_path: Path,
+    total: int,
+    progress: bool,
+    tqdm,
+    unit: str,
+) -> bool:
+    """Plays ``todo`` on Ray actors of ``worker_class(*worker_args)`` (one per local worker,
+    or per CPU of a cluster), each item by ``actor.run(*call_args(item))``, and appends
+    each result's ``dump(row)`` to ``results_path`` as it comes (a call that Ray lost is
+    recorded as ``error_row(item, reason)``). Returns whether Ctrl-C interrupted it."""
     import ray
     from ray.exceptions import RayError
 
@@ -571,24 +601,21 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings)
     if started_here:
         _start_ray(config)
     remote = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=config.retries)
-    Worker = remote(ShotWorker)
+    Worker = remote(worker_class)
     count = (
         config.workers if not config.address else max(1, int(ray.cluster_resources().get("CPU", 1)))
     )
-    crash = os.environ.get(CRASH_HOOK, "")
-    actors = [Worker.remote(config.cell, config.params, config.target, config.flight_time,
-                            config.noise_m, row_settings, crash, config.compute_s)
-              for _ in range(count)]  # fmt: skip
+    actors = [Worker.remote(*worker_args) for _ in range(count)]
     queue = list(todo)
     pending = {}
 
     def submit(actor):
         if queue:
-            shot = queue.pop(0)
-            pending[actor.run.remote(shot.id, shot.state.tolist())] = (shot, actor)
+            item = queue.pop(0)
+            pending[actor.run.remote(*call_args(item))] = (item, actor)
 
     interrupted = False
-    bar = tqdm(total=total, initial=total - len(todo), disable=not progress, unit="shot")
+    bar = tqdm(total=total, initial=total - len(todo), disable=not progress, unit=unit)
     try:
         with open(results_path, "a") as f, bar:
             try:
@@ -596,13 +623,12 @@ def _run_on_ray(config, todo, results_path, total, progress, tqdm, row_settings)
                     submit(actor)
                 while pending:
                     ready, _ = ray.wait(list(pending), num_returns=1)
-                    shot, actor = pending.pop(ready[0])
+                    item, actor = pending.pop(ready[0])
                     try:
                         row = ray.get(ready[0])
                     except RayError as err:
-                        row = evaluate_row_json(shot.id, shot.state, None, row_settings,
-                                                shot_error_json(_reason(err)))  # fmt: skip
-                    f.write(dump_row(row) + "\n")
+                        row = error_row(item, _reason(err))
+                    f.write(dump(row) + "\n")
                     f.flush()
                     bar.update(1)
                     submit(actor)

@@ -21,7 +21,6 @@ import json
 import math
 import os
 import socket
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,9 +34,9 @@ from drake_tt.evaluation.evaluate import (
     _reason,
     _sha256_bytes,
     _sha256_of,
-    _start_ray,
     check_address,
     prepare_for_append,
+    stream_on_ray,
 )
 from drake_tt.evaluation.real_shots import data_path, read_shot_file, sample_shots
 from drake_tt.output.serialize import (
@@ -318,54 +317,14 @@ def evaluate_rallies(config: RallyRunConfig, progress: bool = True) -> dict:
 
 
 def _run(config, todo, digest, results_path, total, progress, tqdm) -> bool:
-    import ray
-    from ray.exceptions import RayError
-
-    started_here = not ray.is_initialized()
-    if started_here:
-        _start_ray(config)
-    remote = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=config.retries)
-    Worker = remote(RallyWorker)
-    count = (
-        config.workers if not config.address else max(1, int(ray.cluster_resources().get("CPU", 1)))
-    )
-    actors = [Worker.remote(config, digest) for _ in range(count)]
-    queue, pending = list(todo), {}
-
-    def submit(actor):
-        if queue:
-            i, shot = queue.pop(0)
-            pending[actor.run.remote(i, shot.id, shot.state.tolist())] = (i, shot, actor)
-
-    interrupted = False
-    bar = tqdm(total=total, initial=total - len(todo), disable=not progress, unit="rally")
-    try:
-        with open(results_path, "a") as f, bar:
-            try:
-                for actor in actors:
-                    submit(actor)
-                while pending:
-                    ready, _ = ray.wait(list(pending), num_returns=1)
-                    i, shot, actor = pending.pop(ready[0])
-                    try:
-                        row = ray.get(ready[0])
-                    except RayError as err:
-                        row = rally_row_json(i, shot.id, digest[:16], None, None,
-                                             error=_reason(err))  # fmt: skip
-                    f.write(json.dumps(finite_json(row), allow_nan=False) + "\n")
-                    f.flush()
-                    bar.update(1)
-                    submit(actor)
-            except KeyboardInterrupt:
-                interrupted = True
-                print(f"\ninterrupted: {results_path} holds only whole lines; run the same "
-                      "command again to resume", file=sys.stderr)  # fmt: skip
-    finally:
-        for actor in actors:
-            ray.kill(actor)
-        if started_here:
-            ray.shutdown()
-    return interrupted
+    return stream_on_ray(
+        config, RallyWorker, (config, digest), todo,
+        lambda item: (item[0], item[1].id, item[1].state.tolist()),
+        lambda item, reason: rally_row_json(item[0], item[1].id, digest[:16], None, None,
+                                            error=reason),
+        lambda row: json.dumps(finite_json(row), allow_nan=False), results_path, total,
+        progress, tqdm, "rally",
+    )  # fmt: skip
 
 
 def plot_rallies(rows: list[dict], config: RallyRunConfig, path: str) -> None:
