@@ -83,7 +83,9 @@ RALLY_ROBUST = RobustOptions(request_covariance=False)
 CENTER_TARGET = (0.8, 0.0)  # m, in the striker's frame: the middle of the other half
 MAX_SHOTS = 1000  # the most shots a rally may be asked for
 SHOT_TIME_S = 3.0  # the run's time allowed per shot asked for (a shot takes ~1 s)
-CHECK_S = 0.05  # simulated time between calls of the rules (and progress reports)
+# Simulated time between calls of the rules, progress reports and the integrator's
+# maximum step set anew (far shorter than the time between two hits).
+CHECK_S = 0.05
 SAMPLE_RATE_HZ = 500.0  # the logs' rate (ball, arms)
 
 
@@ -424,9 +426,8 @@ def rally(
     loop.ball.set_ball_state(loop.ball.GetMyMutableContextFromRoot(context), ball)
     context.SetAccuracy(DEFAULT_ACCURACY)
     speed = max(r.robot.cell.max_racket_speed for r in loop.robots)
-    simulator.get_mutable_integrator().set_maximum_step_size(
-        resolving_max_step(ball, params, speed)
-    )
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_maximum_step_size(resolving_max_step(ball, params, speed))
     if loop.visualizer is not None:
         simulator.set_target_realtime_rate(1.0 if view.live else 0.0)
         loop.visualizer.DeleteRecording()
@@ -438,6 +439,11 @@ def rally(
     geometry = params.geometry
     status = None
     while True:
+        # The longest step that steps over no contact, from the ball as it is now: it
+        # bounds one hit's gain (a rally's ball gains speed from hit to hit, and no chunk
+        # holds two hits).
+        state = loop.ball.get_output_port().Eval(ball_context)
+        integrator.set_maximum_step_size(resolving_max_step(state, params, speed))
         status = simulator.AdvanceTo(min(end_time, context.get_time() + CHECK_S))
         call = call_rally(loop.ball.events(ball_context), geometry, serve, FAR, max_shots)
         if progress is not None:
