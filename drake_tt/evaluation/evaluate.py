@@ -395,17 +395,22 @@ def _check_numbers(config: EvaluateConfig, geometry) -> None:
             raise EvaluateError(name, f"{value!r} is outside [{lo:g}, {hi:g}]")
     if config.flight_time <= 0.0:
         raise EvaluateError("flight_time", f"{config.flight_time!r} must be > 0")
-    if config.compute_s is not None:
-        from drake_tt.control.player import PlayerConfig, PlayerConfigError
-
-        try:
-            PlayerConfig(compute_s=config.compute_s)
-        except PlayerConfigError as err:
-            raise EvaluateError("compute_s", str(err).removeprefix("compute_s ")) from None
+    check_compute_s(config.compute_s)
     for name, value, lo, hi in (("workers", config.workers, 1, 512),
                                 ("retries", config.retries, 0, 20)):  # fmt: skip
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
             raise EvaluateError(name, f"{value!r} is outside [{lo}, {hi}]")
+
+
+def check_compute_s(compute_s: float | None) -> None:
+    """The player's compute charge (None: measured), in the player's own range."""
+    if compute_s is not None:
+        from drake_tt.control.player import PlayerConfig, PlayerConfigError
+
+        try:
+            PlayerConfig(compute_s=compute_s)
+        except PlayerConfigError as err:
+            raise EvaluateError("compute_s", str(err).removeprefix("compute_s ")) from None
 
 
 def _load_shots(config: EvaluateConfig):

@@ -35,10 +35,11 @@ from drake_tt.evaluation.evaluate import (
     _sha256_bytes,
     _sha256_of,
     check_address,
+    check_compute_s,
     prepare_for_append,
     stream_on_ray,
 )
-from drake_tt.evaluation.real_shots import data_path, read_shot_file, sample_shots
+from drake_tt.evaluation.real_shots import data_path, read_shot_file
 from drake_tt.output.serialize import (
     finite_json,
     rally_row_json,
@@ -86,13 +87,7 @@ def _check(config: RallyRunConfig) -> None:
             raise EvaluateError(name, f"{value!r} is outside [{lo:g}, {hi:g}]")
     if config.strategy not in ("auto", "center"):
         raise EvaluateError("strategy", f"{config.strategy!r} is not auto or center")
-    if config.compute_s is not None:
-        from drake_tt.control.player import PlayerConfig, PlayerConfigError
-
-        try:
-            PlayerConfig(compute_s=config.compute_s)
-        except PlayerConfigError as err:
-            raise EvaluateError("compute_s", str(err).removeprefix("compute_s ")) from None
+    check_compute_s(config.compute_s)
 
 
 def run_settings(config: RallyRunConfig) -> dict:
@@ -183,7 +178,7 @@ def legal_serves(config: RallyRunConfig) -> tuple[list, dict]:
     them and how many were tried, kept and left out (by the fault)."""
     params = load_params(config.params)
     serves = read_shot_file(data_path("serves")).shots
-    order = sample_shots(serves, len(serves), config.seed)
+    order = list(serves)
     if config.rallies > len(order):
         raise EvaluateError(
             "rallies", f"{config.rallies} is more than the {len(order)} real serves towards the "
