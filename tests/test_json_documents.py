@@ -186,7 +186,7 @@ def results():
         arm_time=[arm.time, arm.time], arm_q=[arm.q, arm.q], robot_names=("a", "b"),
         cameras=(CameraConfig(), CameraConfig(seed=1)), config=PlayerConfig(),
         reality=measured_reality(params).with_seed(7), scenario="rally_kr6_rail.yaml",
-        max_shots=50, seed=0, wall_time_s=4.0, simulated_s=1.5,
+        max_shots=50, wall_time_s=4.0, simulated_s=1.5,
         strategy=TargetStrategy.CENTER, robust_options=RobustOptions(),
     )  # fmt: skip
     return {

@@ -16,7 +16,13 @@ from drake_tt.control.player import PlayerConfig
 from drake_tt.core.params import Params, TableGeometry
 from drake_tt.robot.cell import CellError, load_cell
 from drake_tt.robot.scene import ArmKinematics
-from drake_tt.robot.world import add_world, load_scenario, scenario_for_cells, to_side
+from drake_tt.robot.world import (
+    add_world,
+    load_scenario,
+    point_in_world,
+    scenario_for_cells,
+    to_side,
+)
 from drake_tt.sim.ball_system import BallSimulator
 from drake_tt.sim.events import EventKind, contact_event
 from drake_tt.sim.racket import ConstantVelocityRacket, RacketState
@@ -125,6 +131,10 @@ def test_the_ball_frame_of_the_far_end_is_a_symmetry_of_the_flight():
     mirrored = simulate_ball(to_side(state, "far"), params, duration=1.0)
     assert [e.kind for e in run.events] == [e.kind for e in mirrored.events]
     assert np.allclose(to_side(to_side(state, "far"), "far"), state)
+    # A point of the far robot's frame goes to W as a state's position does.
+    assert np.allclose(point_in_world(state[0:3], "far"), to_side(state, "far")[0:3])
+    assert np.allclose(point_in_world(state[0:2], "far"), to_side(state, "far")[0:2])
+    assert np.allclose(point_in_world(state[0:3], "near"), state[0:3])
     for a, b in zip(run.state[::50], mirrored.state[::50], strict=True):
         assert np.allclose(to_side(a, "far"), b, atol=1e-6)
 

@@ -50,6 +50,7 @@ from drake_tt.robot.world import (
     WorldRobot,
     add_world,
     load_scenario,
+    point_in_world,
     racket_x_range,
     to_side,
 )
@@ -315,7 +316,6 @@ class RallyResult:
     reality: Reality | None
     scenario: str
     max_shots: int
-    seed: int
     wall_time_s: float  # the whole call: building the diagram, warming up, the run
     simulated_s: float
     setup_s: float = 0.0  # of the wall time: building the diagram and warming the planners
@@ -469,7 +469,7 @@ def rally(
         arm_time=arm_time, arm_q=arm_q,
         robot_names=tuple(r.robot.name for r in loop.robots), cameras=cameras, config=config,
         reality=reality, scenario=scenario.source or "(built)", max_shots=int(max_shots),
-        seed=int(camera.seed), wall_time_s=time.perf_counter() - started,
+        wall_time_s=time.perf_counter() - started,
         simulated_s=float(context.get_time()), setup_s=setup_s,
         strategy=strategy, robust_options=loop.robots[0].planner.options.robust,
     )  # fmt: skip
@@ -494,8 +494,8 @@ def _record(shot: CalledShot, loop: RallyDiagram, context, run: BallRun, params)
         replans = [
             replace(
                 p,
-                landing=None if p.landing is None else _point_in_world(p.landing, end),
-                hit_point=None if p.hit_point is None else _in_world(p.hit_point, end),
+                landing=None if p.landing is None else point_in_world(p.landing, end),
+                hit_point=None if p.hit_point is None else point_in_world(p.hit_point, end),
             )
             for p in state.replans
         ]
@@ -503,9 +503,9 @@ def _record(shot: CalledShot, loop: RallyDiagram, context, run: BallRun, params)
         if aim is None and r.planner.target is not None:
             aim = r.planner.target
         if aim is not None:
-            target = _point_in_world(aim, end)
+            target = point_in_world(aim, end)
         if state.ball_plan is not None:
-            planned = _point_in_world(state.ball_plan.landing_position[0:2], end)
+            planned = point_in_world(state.ball_plan.landing_position[0:2], end)
             if state.ball_plan.robust is not None:
                 probability = float(state.ball_plan.robust.probability_legal)
     landing = shot.landing
@@ -547,19 +547,6 @@ def _racket_at(r: RallyRobot, context, t: float) -> RacketState:
         X.translation().copy(), X.rotation().matrix().copy(),
         V.translational().copy(), V.rotational().copy(),
     )  # fmt: skip
-
-
-def _in_world(p, end: str) -> np.ndarray:
-    """A point (3) of the robot at ``end``'s frame in W."""
-    p = np.array(p, dtype=float)
-    if end == "far":
-        p[0:2] *= -1.0
-    return p
-
-
-def _point_in_world(xy, end: str) -> np.ndarray:
-    xy = np.asarray(xy, dtype=float)[0:2]
-    return xy.copy() if end == "near" else -xy
 
 
 def _net_clearance(run: BallRun, shot: CalledShot, params: Params) -> float | None:

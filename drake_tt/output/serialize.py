@@ -860,16 +860,15 @@ FIELDS: tuple[FieldMap, ...] = (
         "serve_id": ("serve.id",),
         "ball": ("events",),
         "robot_names": ("robots",),
-        "cameras": ("camera",),
+        "cameras": ("camera", "camera.seeds"),
         "config": ("replan",),
-        "seed": ("camera.seeds",),
     }, omitted=("arm_time", "arm_q")),
     FieldMap(RallyResult, "rally_row", {
         **_same("", "shots", "simulated_s", "wall_time_s", "setup_s"),
         "call": ("end", "fault", "fault_by", "reason"),
         "serve_id": ("serve_id",),
     }, omitted=("serve_state", "serve", "ball", "arm_time", "arm_q", "robot_names", "cameras",
-                "config", "reality", "scenario", "max_shots", "seed", "strategy",
+                "config", "reality", "scenario", "max_shots", "strategy",
                 "robust_options")),
     FieldMap(ShotRecord, "rally_row", {
         "robot": ("shots[].hitter",),

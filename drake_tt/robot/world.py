@@ -54,6 +54,15 @@ def end_transform(end: str) -> RigidTransform:
     return RigidTransform() if end == "near" else X_WFAR
 
 
+def point_in_world(point, end: str) -> np.ndarray:
+    """A point (x, y) or (x, y, z) of the frame of the robot at ``end`` in W (the far end
+    turns x and y; its own inverse)."""
+    p = np.array(point, dtype=float)
+    if end == "far":
+        p[0:2] *= -1.0
+    return p
+
+
 def to_side(state: np.ndarray, end: str) -> np.ndarray:
     """A ball state [p, v, ω] (9, in W) in the frame of the robot at ``end`` (the far end
     turns x and y of each vector; its own inverse)."""
